@@ -1,0 +1,66 @@
+"""Declare a parameter dataclass as ROS parameters and read it back, validated.
+
+The only rclpy-facing part of the parameter plumbing (the pure part is ``params``). Every
+field becomes one ROS parameter ``<prefix><field>`` whose description is the field's doc
+(unit included); the dataclass's own validation decides what is acceptable, both at
+declaration and when someone sets a parameter at run time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, TypeVar
+
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+
+from swingup_sim.params import ConfigError, build
+
+T = TypeVar("T")
+
+
+def declare(node: Node, cls: type[T], prefix: str = "") -> T:
+    """Declare ``cls``'s fields on ``node`` and return the validated instance.
+
+    Raises :class:`ConfigError` with a message naming the parameter when a value has the
+    wrong type or is out of range; the node's ``main`` turns that into a clean exit.
+    """
+    defaults = cls()
+    for f in dataclasses.fields(cls):
+        descriptor = ParameterDescriptor(description=f.metadata.get("doc", ""))
+        try:
+            node.declare_parameter(prefix + f.name, getattr(defaults, f.name), descriptor)
+        except Exception as exc:  # rclpy raises several types for a mistyped override
+            raise ConfigError(f"parameter {prefix}{f.name}: {exc}") from None
+    return read(node, cls, prefix)
+
+
+def read(node: Node, cls: type[T], prefix: str = "") -> T:
+    """The current values of ``cls``'s parameters on ``node``, validated."""
+    values = {
+        prefix + f.name: node.get_parameter(prefix + f.name).value for f in dataclasses.fields(cls)
+    }
+    return build(cls, values, prefix)
+
+
+def guard(node: Node, groups: dict[str, type]) -> None:
+    """Refuse run-time parameter changes that would make a group invalid.
+
+    ``groups`` maps a prefix to its dataclass. A change is checked against the whole group
+    (a value is only valid together with its siblings, e.g. gamma >= nu).
+    """
+
+    def check(params: list[Any]) -> SetParametersResult:
+        for prefix, cls in groups.items():
+            changed = {p.name: p.value for p in params if p.name.startswith(prefix)}
+            if not changed:
+                continue
+            names = [prefix + f.name for f in dataclasses.fields(cls)]
+            current = {n: node.get_parameter(n).value for n in names}
+            try:
+                build(cls, {**current, **changed}, prefix)
+            except ConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(check)

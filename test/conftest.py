@@ -1,0 +1,119 @@
+"""Shared test set-up: a private ROS domain per test run, loopback discovery, node processes.
+
+Every test run takes a ROS_DOMAIN_ID of its own (held by a lock file, so two runs on this
+machine never share one) and keeps DDS discovery on loopback. It is set here, at import,
+before any test calls ``rclpy.init``; node processes started by tests inherit it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+_domain_lock = None
+
+
+def _claim_domain() -> int:
+    """Lock the first free domain in 10..99 (Fast DDS allows up to 232)."""
+    global _domain_lock
+    start = 10 + os.getpid() % 90
+    for offset in range(90):
+        domain = 10 + (start - 10 + offset) % 90
+        handle = open(f"/tmp/swingup-ros-domain-{domain}.lock", "w")  # noqa: SIM115
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _domain_lock = handle  # held until this process exits
+        return domain
+    raise RuntimeError("no free ROS_DOMAIN_ID in 10..99 for this test run")
+
+
+if "SWINGUP_TEST_DOMAIN_ID" in os.environ:
+    os.environ["ROS_DOMAIN_ID"] = os.environ["SWINGUP_TEST_DOMAIN_ID"]
+else:
+    os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ["PYTHONUNBUFFERED"] = "1"
+
+
+def ros_env(**extra: str) -> dict[str, str]:
+    """The environment for a node process: this run's domain, loopback discovery."""
+    env = dict(os.environ)
+    env.update(extra)
+    return env
+
+
+class NodeProcess:
+    """A node started as its own process, stopped with SIGINT then SIGKILL on teardown."""
+
+    def __init__(self, args: list[str], name: str, log_dir: Path, env: dict | None = None):
+        self.name = name
+        self.log_path = log_dir / f"{name}.log"
+        self._log = open(self.log_path, "w")  # noqa: SIM115
+        self.proc = subprocess.Popen(
+            args,
+            cwd=ROOT,
+            env=env or ros_env(),
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text()
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        if self.proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.proc.pid, sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5)
+        self._log.close()
+        return self.proc.returncode
+
+
+@pytest.fixture
+def nodes(tmp_path: Path) -> Iterator[callable]:
+    """Start node processes; all are stopped (and their logs shown on failure) at teardown."""
+    started: list[NodeProcess] = []
+
+    def start(args: list[str], name: str, env: dict | None = None) -> NodeProcess:
+        node = NodeProcess(args, name, tmp_path, env)
+        started.append(node)
+        return node
+
+    yield start
+    for node in reversed(started):
+        node.stop()
+        sys.stderr.write(f"--- {node.name} log (last 30 lines) ---\n")
+        sys.stderr.write("\n".join(node.log_path.read_text().splitlines()[-30:]) + "\n")
+
+
+def wait_for(predicate, timeout: float, step: float = 0.02) -> bool:
+    """Poll ``predicate`` until true or ``timeout`` wall seconds pass (a guard, not a measure)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(step)
+    return bool(predicate())

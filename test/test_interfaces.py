@@ -1,0 +1,108 @@
+"""swingup_interfaces: the generated types import, and each kind crosses DDS between processes."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import pytest
+import rclpy
+from conftest import ROOT
+from rclpy.action import ActionClient
+from rclpy.node import Node
+
+from swingup_interfaces.action import Regrasp as RegraspAction
+from swingup_interfaces.msg import GripperCommand, ObjectState
+from swingup_interfaces.srv import ArmController, Regrasp, ResetSim
+
+PEER = [sys.executable, str(ROOT / "test" / "peers" / "interface_peer.py")]
+
+
+def test_generated_types_have_the_contract_fields() -> None:
+    state = ObjectState()
+    for field in ("header", "step", "theta", "theta_dot", "phi", "phi_dot", "psi", "energy",
+                  "energy_goal", "contact", "friction_torque", "normal_force", "pivot_position",
+                  "pivot_velocity", "pivot_acceleration", "linear_slip"):
+        assert hasattr(state, field), field
+    assert {ObjectState.STICK, ObjectState.SLIP, ObjectState.CLAMPED} == {0, 1, 2}
+    phases = [GripperCommand.IDLE, GripperCommand.IMPACT, GripperCommand.SWING,
+              GripperCommand.CATCH, GripperCommand.BRAKE, GripperCommand.DONE,
+              GripperCommand.ABORTED]
+    assert phases == list(range(7))
+    request = Regrasp.Request(pitch=math.nan)
+    assert math.isnan(request.pitch)
+    for field in ("success", "message", "theta_final", "theta_dot_final", "catch_time",
+                  "pitch_used", "bag_path"):
+        assert hasattr(Regrasp.Response(), field), field
+    assert hasattr(ResetSim.Request(), "theta_initial") and hasattr(ResetSim.Request(), "pitch")
+    assert hasattr(ArmController.Request(), "episode")
+    assert hasattr(RegraspAction.Feedback(), "energy_error")
+
+
+@pytest.fixture
+def node():
+    rclpy.init()
+    node = Node("interface_test_client")
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def spin_until(node: Node, predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return bool(predicate())
+
+
+@pytest.mark.ros
+def test_custom_message_crosses_processes(node: Node, nodes) -> None:
+    nodes(PEER, "peer")
+    received: list[GripperCommand] = []
+    node.create_subscription(GripperCommand, "/test/echo", received.append, 10)
+    pub = node.create_publisher(ObjectState, "/test/state", 10)
+    assert spin_until(node, lambda: pub.get_subscription_count() > 0, 30), "peer never appeared"
+    assert spin_until(node, lambda: node.count_publishers("/test/echo") > 0, 30)
+    for step in range(5):
+        pub.publish(ObjectState(step=step, episode=3, theta=0.25 * step, normal_force=1.5))
+        assert spin_until(node, lambda s=step: any(m.step == s for m in received), 10)
+    by_step = {m.step: m for m in received}
+    assert sorted(by_step) == list(range(5))
+    assert by_step[4].pivot_acceleration == pytest.approx(2.0)
+    assert by_step[4].episode == 3 and by_step[4].phase == GripperCommand.SWING
+
+
+@pytest.mark.ros
+def test_custom_service_call(node: Node, nodes) -> None:
+    nodes(PEER, "peer")
+    client = node.create_client(ResetSim, "/test/reset")
+    assert client.wait_for_service(timeout_sec=30)
+    future = client.call_async(ResetSim.Request(theta_initial=1.25, pitch=2.0))
+    assert spin_until(node, future.done, 10)
+    assert future.result().success and future.result().episode == 7
+    assert "1.250" in future.result().message
+
+
+@pytest.mark.ros
+def test_action_round_trip_with_feedback_and_cancel(node: Node, nodes) -> None:
+    nodes(PEER, "peer")
+    client = ActionClient(node, RegraspAction, "/test/regrasp")
+    assert client.wait_for_server(timeout_sec=30)
+
+    feedback: list[float] = []
+    send = client.send_goal_async(
+        RegraspAction.Goal(theta_goal=-1.9), feedback_callback=lambda f: feedback.append(
+            f.feedback.theta))
+    assert spin_until(node, send.done, 10) and send.result().accepted
+    goal = send.result()
+    assert spin_until(node, lambda: len(feedback) >= 3, 10), "no feedback arrived"
+    cancel = goal.cancel_goal_async()
+    assert spin_until(node, cancel.done, 10)
+    assert len(cancel.result().goals_canceling) == 1
+    result = goal.get_result_async()
+    assert spin_until(node, result.done, 10)
+    assert not result.result().result.success
+    assert result.result().result.message == "cancelled"
+    # feedback is monotone in the peer: what arrived arrived in order
+    assert feedback == sorted(feedback)
