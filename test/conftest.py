@@ -20,13 +20,17 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts" / "lib"))  # graph.py: how the nodes are started
 _domain_lock = None
 
 
-def _claim_domain() -> int:
+_extra_locks: list = []
+
+
+def _claim_domain(salt: int = 0) -> int:
     """Lock the first free domain in 10..99 (Fast DDS allows up to 232)."""
     global _domain_lock
-    start = 10 + os.getpid() % 90
+    start = 10 + (os.getpid() + salt) % 90
     for offset in range(90):
         domain = 10 + (start - 10 + offset) % 90
         handle = open(f"/tmp/swingup-ros-domain-{domain}.lock", "w")  # noqa: SIM115
@@ -35,7 +39,10 @@ def _claim_domain() -> int:
         except OSError:
             handle.close()
             continue
-        _domain_lock = handle  # held until this process exits
+        if _domain_lock is None:
+            _domain_lock = handle  # held until this process exits
+        else:
+            _extra_locks.append(handle)
         return domain
     raise RuntimeError("no free ROS_DOMAIN_ID in 10..99 for this test run")
 
@@ -46,6 +53,11 @@ else:
     os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ["PYTHONUNBUFFERED"] = "1"
+
+
+def private_domain() -> str:
+    """Another domain of this run's own, for a graph that must not see the shared one."""
+    return str(_claim_domain(salt=len(_extra_locks) + 1))
 
 
 def ros_env(**extra: str) -> dict[str, str]:
@@ -117,3 +129,15 @@ def wait_for(predicate, timeout: float, step: float = 0.02) -> bool:
             return True
         time.sleep(step)
     return bool(predicate())
+
+
+@pytest.fixture(scope="module")
+def client_node():
+    """An rclpy node in the test process, for calling the graph's services."""
+    import rclpy
+
+    rclpy.init()
+    node = rclpy.create_node("test_client")
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()

@@ -1,0 +1,401 @@
+"""The ``simulator`` node: the arm + bar simulation (:mod:`swingup_sim.simulator`) on ROS.
+
+Parameters: ``bar.*`` (:class:`~swingup_sim.bar.BarParams`, ``config/bar.yaml``),
+``sim.*`` (:class:`~swingup_sim.simulator.SimConfig`) and the node's own
+:class:`NodeConfig` (both in ``config/sim.yaml``). They are read at start-up; a bad value
+makes the node print one line naming it and exit with status 2. Run-time changes are
+refused (a new model needs a restart). ``config/sim.yaml`` is a ``/**`` section so that a
+plain ``-p lockstep:=false`` on the command line overrides it (in Jazzy ``-p`` is a ``/**``
+override, which would lose against node-named entries).
+
+Interfaces (reliable QoS, keep-last 10):
+
+- publishes ``/swingup/object_state`` (ObjectState), ``/clock`` (sim time), ``/joint_states``
+  (the 3 arm joints and ``bar_joint``; effort = arm torques and the jaws' friction torque),
+  ``/swingup/markers`` (arm links, gripper, bar; every ``marker_decimation`` steps) and
+  ``/swingup/sim/ignored_commands`` (std_msgs/UInt64, transient-local: how many commands
+  were ignored so far);
+- subscribes ``/swingup/command`` (GripperCommand);
+- serves ``/swingup/sim/reset`` (ResetSim): a new episode.
+
+Lockstep (default): after publishing the state of step k the node advances one control
+period only when a command with ``step == k`` and the current ``episode`` arrives, so the
+simulation is deterministic whatever the machine's load. An idle command (IDLE, DONE or
+ABORTED) while arm and bar are at rest does not advance it: an idle graph costs no CPU.
+Other commands are ignored, counted and logged at debug level. While it waits, it
+re-publishes the current state every ``republish_period`` wall seconds, so a controller
+that joins late can start. With ``lockstep: false`` it free-runs on a wall timer at
+``real_time_factor`` with the latest command of the episode.
+
+Safe state: if no valid command arrives for ``command_timeout`` wall seconds while a
+regrasp is in motion (the last command's phase is IMPACT, SWING, CATCH or BRAKE, or the
+arm or bar is not at rest), the node puts the simulator in its safe state
+(:meth:`~swingup_sim.simulator.Simulator.safe_stop`: bar clamped at ``max_normal_force``,
+pivot braked to rest) and steps it itself in real time, publishing every state, until the
+arm is at rest; then it keeps re-publishing. Commands are ignored until the next reset.
+The fault-handling work builds on this. If the pivot reaches the edge of the arm's
+workspace the simulator refuses to continue; the node logs it and keeps re-publishing the
+last state until a reset.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, fields
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import Point
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt64
+from visualization_msgs.msg import Marker, MarkerArray
+
+from swingup_interfaces.msg import GripperCommand, ObjectState
+from swingup_interfaces.srv import ResetSim
+from swingup_sim import arm as arm_model
+from swingup_sim import ros_params
+from swingup_sim.bar import BarParams
+from swingup_sim.params import ConfigError, doc, require_positive
+from swingup_sim.simulator import SimConfig, SimState, Simulator, WorkspaceError
+
+NODE_NAME = "simulator"
+STATE_TOPIC = "/swingup/object_state"
+COMMAND_TOPIC = "/swingup/command"
+RESET_SERVICE = "/swingup/sim/reset"
+MARKER_TOPIC = "/swingup/markers"
+JOINT_TOPIC = "/joint_states"
+CLOCK_TOPIC = "/clock"
+IGNORED_TOPIC = "/swingup/sim/ignored_commands"
+FRAME = "world"
+#: Phases of a regrasp in motion (GripperCommand): the watchdog guards these.
+ACTIVE_PHASES = frozenset(
+    (GripperCommand.IMPACT, GripperCommand.SWING, GripperCommand.CATCH, GripperCommand.BRAKE)
+)
+#: Most steps a wall-timer tick may take to catch up with real time.
+MAX_CATCH_UP = 20
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """The node's own settings (``config/sim.yaml``, no prefix)."""
+
+    lockstep: bool = doc(
+        "advance only on the command answering the last state (false: free-run)", default=True
+    )
+    real_time_factor: float = doc(
+        "free-running mode: sim seconds per wall second, dimensionless", default=1.0
+    )
+    command_timeout: float = doc(
+        "wall time without a valid command, while in motion, before the safe stop, s",
+        default=0.5,
+    )
+    republish_period: float = doc(
+        "wall period of re-publishing the state while waiting for a command, s", default=0.1
+    )
+    marker_decimation: int = doc("publish the markers every this many steps, steps", default=10)
+    initial_theta: float = doc(
+        "first episode's bar angle relative to the gripper, rad", default=math.radians(80.0)
+    )
+    initial_pitch: float = doc("first episode's gripper pitch, rad", default=math.radians(130.0))
+    initial_theta_goal: float = doc(
+        "first episode's goal angle, rad (NaN: none)", default=math.radians(-110.0)
+    )
+
+    def __post_init__(self) -> None:
+        require_positive(self, "real_time_factor", "command_timeout", "republish_period")
+        if self.marker_decimation < 1:
+            raise ValueError(f"marker_decimation must be >= 1, got {self.marker_decimation}")
+
+
+def _stamp(t: float) -> TimeMsg:
+    sec, nanosec = divmod(round(t * 1e9), 1_000_000_000)
+    return TimeMsg(sec=sec, nanosec=nanosec)
+
+
+class SimulatorNode(Node):
+    """The simulator on the graph (see the module doc)."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        self.bar = ros_params.declare(self, BarParams, "bar.")
+        self.cfg = ros_params.declare(self, SimConfig, "sim.")
+        self.node_cfg = ros_params.declare(self, NodeConfig)
+        self._declared = {
+            prefix + f.name
+            for prefix, cls in (("bar.", BarParams), ("sim.", SimConfig), ("", NodeConfig))
+            for f in fields(cls)
+        }
+        self.add_on_set_parameters_callback(self._refuse_changes)
+        self.sim = Simulator(self.bar, self.cfg)
+        n = self.node_cfg
+        try:
+            state = self.sim.reset(n.initial_theta, n.initial_pitch, n.initial_theta_goal)
+        except ValueError as exc:
+            raise ConfigError(f"initial episode: {exc}") from None
+        self.ignored_commands = 0
+        self._phase = GripperCommand.IDLE
+        self._latest = (0.0, self.cfg.max_normal_force)
+        self._last_valid = self._last_publish = time.monotonic()
+        self._faulted = False
+        self._run_timer = None
+        self._draw_data = self.sim.arm.model.createData()
+        self._make_interfaces()
+        self._make_messages()
+        self._publish(state, markers=True)
+        tick = min(n.republish_period, n.command_timeout / 5.0)
+        self.create_timer(tick, self._on_tick)
+        if not n.lockstep:
+            self._start_running(n.real_time_factor)
+        mode = "lockstep" if n.lockstep else f"free-running x{n.real_time_factor:g}"
+        self.get_logger().info(
+            f"simulator ready ({mode}, {self.cfg.substeps} substeps of "
+            f"{self.cfg.physics_dt * 1e3:g} ms per {self.cfg.control_dt * 1e3:g} ms step); "
+            f"episode {state.episode} at pivot x = {state.pivot_position:.3f} m"
+        )
+
+    # ------------------------------------------------------------------ set-up
+
+    def _make_interfaces(self) -> None:
+        qos = QoSProfile(
+            depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
+        )
+        latched = QoSProfile(
+            depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        self._pub_state = self.create_publisher(ObjectState, STATE_TOPIC, qos)
+        self._pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, qos)
+        self._pub_joints = self.create_publisher(JointState, JOINT_TOPIC, qos)
+        self._pub_markers = self.create_publisher(MarkerArray, MARKER_TOPIC, qos)
+        self._pub_ignored = self.create_publisher(UInt64, IGNORED_TOPIC, latched)
+        self.create_subscription(GripperCommand, COMMAND_TOPIC, self._on_command, qos)
+        self.create_service(ResetSim, RESET_SERVICE, self._on_reset)
+        self._pub_ignored.publish(UInt64(data=0))
+
+    def _make_messages(self) -> None:
+        """Message objects reused every step (publish serialises them synchronously)."""
+        self._state_msg = ObjectState()
+        self._state_msg.header.frame_id = FRAME
+        self._clock_msg = Clock()
+        self._joint_msg = JointState()
+        self._joint_msg.header.frame_id = FRAME
+        self._joint_msg.name = list(self.sim.arm.joint_names)
+        colours = {"arm": (0.6, 0.6, 0.65), "gripper": (0.2, 0.4, 0.9), "bar": (0.95, 0.55, 0.1)}
+        specs = [("arm", Marker.LINE_STRIP, (0.03, 0.0, 0.0)),
+                 ("gripper", Marker.CUBE, (0.03, 0.06, 0.05)),
+                 ("bar", Marker.LINE_STRIP, (0.015, 0.0, 0.0)),
+                 ("bar", Marker.SPHERE, (0.025, 0.025, 0.025))]
+        self._markers = MarkerArray()
+        for i, (ns, kind, scale) in enumerate(specs):
+            m = Marker(ns=ns, id=i, type=kind, action=Marker.ADD)
+            m.header.frame_id = FRAME
+            m.scale.x, m.scale.y, m.scale.z = scale
+            m.color.r, m.color.g, m.color.b = colours[ns]
+            m.color.a = 1.0
+            m.pose.orientation.w = 1.0
+            self._markers.markers.append(m)
+
+    def _refuse_changes(self, params: list) -> SetParametersResult:
+        names = sorted(p.name for p in params if p.name in self._declared)
+        if names:
+            return SetParametersResult(
+                successful=False,
+                reason=f"{', '.join(names)}: read at start-up; restart the simulator to change",
+            )
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ callbacks
+
+    def _on_command(self, msg: GripperCommand) -> None:
+        state = self.sim.state
+        stale = msg.episode != state.episode or (
+            self.node_cfg.lockstep and msg.step != state.step
+        )
+        finite = math.isfinite(msg.pivot_acceleration) and math.isfinite(msg.normal_force)
+        if stale or not finite:
+            self._ignore(msg, state, "non-finite inputs" if not stale else "stale")
+            return
+        self._last_valid = time.monotonic()
+        self._phase = msg.phase
+        if self.sim.safe_stopping or self._faulted:
+            return  # the safe state (or a workspace fault) ignores commands until a reset
+        if self.node_cfg.lockstep:
+            # Nothing to simulate while no regrasp runs and all is at rest: hold the step
+            # (the re-published state keeps the controller answering) instead of spinning
+            # both nodes at full speed through idle sim time.
+            if msg.phase in ACTIVE_PHASES or not self.sim.at_rest:
+                self._advance(msg.pivot_acceleration, msg.normal_force)
+        else:
+            self._latest = (msg.pivot_acceleration, msg.normal_force)
+
+    def _ignore(self, msg: GripperCommand, state: SimState, why: str) -> None:
+        self.ignored_commands += 1
+        self.get_logger().debug(
+            f"ignored {why} command (episode {msg.episode}, step {msg.step}) at episode "
+            f"{state.episode}, step {state.step}; {self.ignored_commands} ignored so far"
+        )
+        self._pub_ignored.publish(UInt64(data=self.ignored_commands))
+
+    def _on_reset(self, request: ResetSim.Request, response: ResetSim.Response):
+        try:
+            # x = 0 is the robot's own axis, never a pivot: 0 (the field's default) = default.
+            pivot_x = request.pivot_x if request.pivot_x != 0.0 else math.nan
+            state = self.sim.reset(request.theta_initial, request.pitch, request.theta_goal,
+                                   pivot_x)
+        except ValueError as exc:
+            response.success, response.message = False, str(exc)
+            response.episode = self.sim.state.episode
+            response.pivot_position = self.sim.state.pivot_position
+            return response
+        self._faulted = False
+        self._phase = GripperCommand.IDLE
+        self._latest = (0.0, self.cfg.max_normal_force)
+        self._last_valid = time.monotonic()
+        if self.node_cfg.lockstep:
+            self._stop_running()
+        else:
+            self._start_running(self.node_cfg.real_time_factor)
+        self._publish(state, markers=True)
+        response.success, response.episode = True, state.episode
+        response.pivot_position = state.pivot_position
+        response.message = (
+            f"episode {state.episode}: theta {math.degrees(state.theta):.1f} deg, pitch "
+            f"{math.degrees(state.psi):.1f} deg, pivot x {state.pivot_position:.3f} m"
+        )
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_tick(self) -> None:
+        """Watchdog (safe stop) and re-publishing while waiting for a command."""
+        now = time.monotonic()
+        n = self.node_cfg
+        waited = now - self._last_valid
+        if (not self.sim.safe_stopping and not self._faulted and waited > n.command_timeout
+                and self._in_motion()):
+            self.get_logger().warning(
+                f"no valid command for {waited:.2f} s while in motion (step "
+                f"{self.sim.state.step}): safe stop, bar clamped, arm braking"
+            )
+            self.sim.safe_stop()
+            self._start_running(1.0)
+        if now - self._last_publish >= n.republish_period:
+            self._pub_state.publish(self._state_msg)
+            self._last_publish = now
+
+    def _in_motion(self) -> bool:
+        return self._phase in ACTIVE_PHASES or not self.sim.at_rest
+
+    # ------------------------------------------------------------------ stepping
+
+    def _start_running(self, rate: float) -> None:
+        """Step on a wall timer at ``rate`` x real time (free-run mode, or the safe stop)."""
+        self._run_t0, self._run_steps, self._run_rate = time.monotonic(), 0, rate
+        if self._run_timer is None:
+            self._run_timer = self.create_timer(self.cfg.control_dt / rate, self._on_run)
+
+    def _stop_running(self) -> None:
+        if self._run_timer is not None:
+            self.destroy_timer(self._run_timer)
+            self._run_timer = None
+
+    def _on_run(self) -> None:
+        elapsed = time.monotonic() - self._run_t0
+        due = int(elapsed * self._run_rate / self.cfg.control_dt) - self._run_steps
+        if due > MAX_CATCH_UP:  # fell behind (load): drop the backlog rather than burst
+            self._run_t0 += (due - MAX_CATCH_UP) * self.cfg.control_dt / self._run_rate
+            due = MAX_CATCH_UP
+        for _ in range(due):
+            if self._faulted or not self._advance(*self._latest):
+                return
+            self._run_steps += 1
+        if self.node_cfg.lockstep and self.sim.safe_stopping and self.sim.at_rest:
+            self._stop_running()
+            self.get_logger().info(f"safe stop complete at step {self.sim.state.step}")
+
+    def _advance(self, pivot_acceleration: float, normal_force: float) -> bool:
+        try:
+            state = self.sim.step(pivot_acceleration, normal_force)
+        except WorkspaceError as exc:
+            self._faulted = True
+            self.get_logger().error(f"{exc}; holding the last state until a reset")
+            return False
+        self._publish(state, markers=state.step % self.node_cfg.marker_decimation == 0)
+        return True
+
+    # ------------------------------------------------------------------ publishing
+
+    def _publish(self, state: SimState, markers: bool) -> None:
+        stamp = _stamp(state.t)
+        self._clock_msg.clock = stamp
+        self._pub_clock.publish(self._clock_msg)
+        joints = self._joint_msg
+        joints.header.stamp = stamp
+        joints.position = list(state.joint_positions)
+        joints.velocity = list(state.joint_velocities)
+        joints.effort = list(state.joint_efforts)
+        self._pub_joints.publish(joints)
+        if markers:
+            self._publish_markers(state, stamp)
+        self._fill_state(state, stamp)
+        self._pub_state.publish(self._state_msg)
+        self._last_publish = time.monotonic()
+
+    def _fill_state(self, s: SimState, stamp: TimeMsg) -> None:
+        m = self._state_msg
+        m.header.stamp = stamp
+        m.step, m.episode = s.step, s.episode
+        m.theta, m.theta_dot, m.phi, m.phi_dot, m.psi = (
+            s.theta, s.theta_dot, s.phi, s.phi_dot, s.psi)
+        m.theta_goal, m.energy, m.energy_goal = s.theta_goal, s.energy, s.energy_goal
+        m.contact = int(s.contact)
+        m.friction_torque, m.holding_torque = s.friction_torque, s.holding_torque
+        m.normal_force = s.normal_force
+        m.pivot_position, m.pivot_velocity = s.pivot_position, s.pivot_velocity
+        m.pivot_acceleration, m.pivot_reaction = s.pivot_acceleration, s.pivot_reaction
+        m.linear_slip, m.linear_slip_count = s.linear_slip, s.linear_slip_count
+
+    def _publish_markers(self, state: SimState, stamp: TimeMsg) -> None:
+        shoulder, elbow, wrist, pivot, com = arm_model.link_points(
+            self.sim.arm, self._draw_data, np.asarray(state.joint_positions))
+        arm, gripper, bar, mass = self._markers.markers
+        arm.points = [Point(x=p[0], y=p[1], z=p[2]) for p in (shoulder, elbow, wrist, pivot)]
+        gripper.pose.position = Point(x=pivot[0], y=pivot[1], z=pivot[2])
+        half = 0.5 * state.psi  # the gripper's pitch: a rotation about world +y
+        gripper.pose.orientation.y, gripper.pose.orientation.w = math.sin(half), math.cos(half)
+        tip = pivot + 2.0 * (com - pivot)  # draw the bar pinched at one end, COM mid-way
+        bar.points = [Point(x=p[0], y=p[1], z=p[2]) for p in (pivot, tip)]
+        mass.pose.position = Point(x=com[0], y=com[1], z=com[2])
+        for m in self._markers.markers:
+            m.header.stamp = stamp
+        self._pub_markers.publish(self._markers)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point ``simulator``: exits 2 with one line on stderr for a bad parameter."""
+    rclpy.init(args=args if args is not None else sys.argv)
+    try:
+        node = SimulatorNode()
+    except ConfigError as exc:
+        print(f"simulator: configuration error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

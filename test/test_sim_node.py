@@ -1,0 +1,247 @@
+"""The ``simulator`` node as a process: topics, lockstep, determinism, reset, safe stop.
+
+Done-when: the node runs and publishes its topics; two lockstep runs fed the same command
+sequence give identical /swingup/object_state streams, also with the other core busy (a CPU
+burner process); a bad parameter makes it exit non-zero with a one-line message. Wall time
+only bounds the waits here; nothing is asserted about it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
+
+import pytest
+import rclpy
+from conftest import ROOT, ros_env, wait_for
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt64
+from visualization_msgs.msg import MarkerArray
+
+from swingup_interfaces.msg import GripperCommand, ObjectState
+from swingup_interfaces.srv import ResetSim
+
+pytestmark = pytest.mark.ros
+
+PARAMS = ["--params-file", "config/bar.yaml", "--params-file", "config/sim.yaml"]
+NODE = [sys.executable, "-m", "swingup_sim.simulator_node", "--ros-args", *PARAMS]
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _env() -> dict[str, str]:
+    path = os.pathsep.join([str(ROOT / "src" / "swingup_sim"), os.environ.get("PYTHONPATH", "")])
+    return ros_env(PYTHONPATH=path)
+
+
+@pytest.fixture
+def client() -> Iterator[Node]:
+    rclpy.init()
+    node = Node("sim_test_client")
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def spin_until(node: Node, predicate: Callable[[], bool], timeout: float) -> bool:
+    """Spin ``node`` until ``predicate`` holds; ``timeout`` (wall s) is only a guard."""
+    return wait_for(lambda: rclpy.spin_once(node, timeout_sec=0.01) or predicate(), timeout,
+                    step=0.0)
+
+
+def profile(k: int) -> tuple[float, float]:
+    """A deterministic command sequence: a swing with a grip that slips, then clamps."""
+    a = 15.0 * math.sin(2.0 * math.pi * k / 200.0)
+    return a, (0.5 if k < 250 else 60.0)
+
+
+def canonical(msg: ObjectState) -> tuple:
+    """Every field of the message, floats bit-exact (``float.hex``, NaN included).
+
+    Not the CDR bytes: the serialiser leaves its alignment padding uninitialised.
+    """
+    values: list = [("stamp", (msg.header.stamp.sec, msg.header.stamp.nanosec)),
+                    ("frame_id", msg.header.frame_id)]
+    for name in msg.get_fields_and_field_types():
+        value = getattr(msg, name)
+        if name != "header":
+            values.append((name, value.hex() if isinstance(value, float) else value))
+    return tuple(values)
+
+
+class LockstepDriver:
+    """Answers every ObjectState of ``episode`` with the command for its step."""
+
+    def __init__(self, node: Node, steps: int, command=profile) -> None:
+        self.steps, self.command = steps, command
+        self.by_step: dict[int, tuple] = {}
+        self.duplicates_differ = 0
+        self.last: ObjectState | None = None
+        self.episode: int | None = None
+        self.answer = True
+        self.pub = node.create_publisher(GripperCommand, "/swingup/command", QOS)
+        node.create_subscription(ObjectState, "/swingup/object_state", self._on_state, QOS)
+
+    def _on_state(self, msg: ObjectState) -> None:
+        self.last = msg
+        if self.episode is None:
+            self.episode = msg.episode
+        if msg.episode != self.episode:
+            return
+        raw = canonical(msg)
+        if self.by_step.setdefault(msg.step, raw) != raw:
+            self.duplicates_differ += 1  # a re-published state must be the same state
+        if self.answer and msg.step < self.steps:
+            a, f = self.command(msg.step)
+            self.pub.publish(GripperCommand(step=msg.step, episode=msg.episode,
+                                            pivot_acceleration=a, normal_force=f,
+                                            phase=GripperCommand.SWING))
+
+    def done(self) -> bool:
+        return self.steps in self.by_step
+
+
+def _run_lockstep(client: Node, nodes, name: str, steps: int) -> dict[int, tuple]:
+    sim = nodes(NODE, name, env=_env())
+    driver = LockstepDriver(client, steps)
+    assert spin_until(client, lambda: driver.last is not None, 60), f"{name}: no state"
+    publishers = client.count_publishers("/swingup/object_state")
+    assert publishers == 1, f"{publishers} simulators in this ROS domain (a leftover process?)"
+    assert spin_until(client, driver.done, 120), f"{name}: reached {len(driver.by_step)} steps"
+    assert driver.duplicates_differ == 0
+    assert sim.alive()
+    sim.stop()
+    return driver.by_step
+
+
+def test_two_lockstep_runs_are_identical_even_under_load(client: Node, nodes) -> None:
+    steps = 400
+    first = _run_lockstep(client, nodes, "sim_a", steps)
+    burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        second = _run_lockstep(client, nodes, "sim_b", steps)
+    finally:
+        burner.kill()
+        burner.wait()
+    assert sorted(first) == list(range(steps + 1))
+    assert first == second  # bit for bit, header stamps (sim time) included
+    assert dict(first[steps])["stamp"] == (0, 400_000_000)
+    contacts = {dict(values)["contact"] for values in first.values()}
+    assert {ObjectState.SLIP, ObjectState.CLAMPED} <= contacts  # the run exercised both
+
+
+def test_publishes_clock_joints_markers_and_ignores_stale_commands(client: Node,
+                                                                   nodes) -> None:
+    got: dict[str, list] = {"clock": [], "joints": [], "markers": [], "ignored": []}
+    client.create_subscription(Clock, "/clock", got["clock"].append, QOS)
+    client.create_subscription(JointState, "/joint_states", got["joints"].append, QOS)
+    client.create_subscription(MarkerArray, "/swingup/markers", got["markers"].append, QOS)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    client.create_subscription(UInt64, "/swingup/sim/ignored_commands",
+                               lambda m: got["ignored"].append(m.data), latched)
+    nodes(NODE, "sim", env=_env())
+    driver = LockstepDriver(client, 20)
+    assert spin_until(client, driver.done, 60)
+    assert spin_until(client, lambda: got["markers"] and got["clock"] and got["joints"], 10)
+    joints = got["joints"][-1]
+    assert list(joints.name) == ["shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
+                                 "bar_joint"]
+    assert len(joints.position) == len(joints.velocity) == len(joints.effort) == 4
+    assert got["clock"][-1].clock.nanosec == 20_000_000  # sim time of step 20
+    assert [m.ns for m in got["markers"][-1].markers] == ["arm", "gripper", "bar", "bar"]
+    assert len(got["markers"][-1].markers[0].points) == 4
+    # Lockstep: with no answer the state does not advance; wrong commands are ignored.
+    driver.answer = False
+    state = driver.last
+    for step, episode in ((state.step + 1, state.episode), (state.step, state.episode + 7)):
+        driver.pub.publish(GripperCommand(step=step, episode=episode, normal_force=1.0))
+    assert spin_until(client, lambda: got["ignored"] and got["ignored"][-1] >= 2, 10)
+    spin_until(client, lambda: False, 0.3)  # re-published states arrive meanwhile
+    assert driver.last.step == state.step and max(driver.by_step) == 20
+
+
+def test_reset_service_starts_a_new_episode(client: Node, nodes) -> None:
+    nodes(NODE, "sim", env=_env())
+    driver = LockstepDriver(client, 5)
+    assert spin_until(client, driver.done, 60)
+    reset = client.create_client(ResetSim, "/swingup/sim/reset")
+    assert reset.wait_for_service(timeout_sec=30)
+
+    def call(**fields: float) -> ResetSim.Response:
+        future = reset.call_async(ResetSim.Request(**fields))
+        assert spin_until(client, future.done, 30)
+        return future.result()
+
+    bad = call(theta_initial=math.inf, pitch=1.0, theta_goal=0.0)
+    assert not bad.success and "finite" in bad.message
+    ok = call(theta_initial=0.5, pitch=2.0, theta_goal=math.nan)
+    assert ok.success and ok.episode == driver.episode + 1
+    assert spin_until(client, lambda: driver.last.episode == ok.episode, 10)
+    assert driver.last.step == 0 and driver.last.theta == pytest.approx(0.5)
+    assert driver.last.pivot_position == pytest.approx(ok.pivot_position)
+    assert math.isnan(driver.last.energy_goal)
+
+
+def test_safe_stop_when_the_commands_stop_mid_swing(client: Node, nodes) -> None:
+    # Node-prefixed: a plain -p loses against sim.yaml's node-specific entries.
+    nodes([*NODE, "-p", "simulator:command_timeout:=0.3"], "sim", env=_env())
+    driver = LockstepDriver(client, 100, command=lambda k: (10.0, 0.5))
+    assert spin_until(client, driver.done, 60)
+    moving = driver.last
+    assert moving.pivot_velocity > 0.9
+    # The controller falls silent: the simulator clamps and brakes on its own.
+    assert spin_until(client, lambda: abs(driver.last.pivot_velocity) < 1e-6
+                      and driver.last.step > moving.step + 100, 60)
+    assert driver.last.normal_force == 100.0
+    assert driver.last.contact in (ObjectState.STICK, ObjectState.CLAMPED)
+    assert driver.last.theta_dot == 0.0
+
+
+def test_free_running_mode_steps_without_commands(client: Node, nodes) -> None:
+    nodes([*NODE, "-p", "simulator:lockstep:=false"], "sim", env=_env())
+    driver = LockstepDriver(client, 0)
+    assert spin_until(client, lambda: driver.last is not None and driver.last.step > 50, 60)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [("bar.mass:=-0.171", "bar: mass must be a finite number > 0, got -0.171"),
+     ("simulator:sim.physics_dt:=0.0", "sim: physics_dt must be a finite number > 0, got 0.0"),
+     ("simulator:sim.control_dt:=0.00015", "control_dt (0.00015) must be a whole multiple")],
+)
+def test_bad_parameter_exits_non_zero_with_one_line(override: str, message: str) -> None:
+    result = subprocess.run([*NODE, "-p", override], cwd=ROOT, env=_env(), capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 2
+    lines = (result.stdout + result.stderr).strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("simulator: configuration error:") and message in lines[0]
+
+
+def test_the_node_settings_in_sim_yaml_are_the_documented_defaults() -> None:
+    from swingup_sim.params import build, load_files
+    from swingup_sim.simulator_node import NodeConfig
+
+    values = load_files([ROOT / "config" / "sim.yaml"], "simulator")
+    own = {k: v for k, v in values.items() if not k.startswith("sim.")}
+    assert set(own) == {f.name for f in dataclasses.fields(NodeConfig)}
+    assert build(NodeConfig, own) == NodeConfig()
+    with pytest.raises(ValueError, match="command_timeout must be a finite number > 0"):
+        NodeConfig(command_timeout=0.0)
+
+
+def test_launcher_script_runs_the_installed_node() -> None:
+    installed = ROOT / "install" / "swingup_sim" / "lib" / "swingup_sim" / "simulator"
+    if not installed.exists() or not (ROOT / "scripts" / "_env.sh").exists():
+        pytest.skip("swingup_sim is not built into install/ yet (scripts/setup)")
+    result = subprocess.run([str(ROOT / "scripts" / "simulator"), "-p", "bar.mass:=-1.0"],
+                            cwd="/", env=ros_env(), capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "bar: mass must be a finite number > 0" in result.stderr
