@@ -1,0 +1,378 @@
+"""Algorithm 1 (swing-up regrasp) as an explicit state machine, without ROS.
+
+    IDLE --arm--> IMPACT --Delta t--> SWING --eq. (22)--> CATCH --stuck--> BRAKE --rest--> DONE
+      any active phase --timeout / cancel / linear slip / lost state--> ABORTED
+      CATCH, BRAKE --|theta - theta_d| > escape_tolerance (the clamp lost the bar)--> ABORTED
+
+Lost state: a step that does not follow the last one (a gap, an older state), a state more
+than ``lost_state_periods`` control periods after the previous one (by its sim time), or a
+new episode (the plant was reset under the regrasp). A repeated (episode, step) is not lost:
+it gets the same command again and the machine does not advance. After :meth:`arm`, states
+of an older episode are held (phase IMPACT, hold command) until the first state of the
+goal's episode, which starts the impact.
+
+One :meth:`RegraspController.update` per control step answers one state (duck-typed: any
+object with the fields of ``swingup_interfaces/msg/ObjectState`` plus ``t``, the sim time in
+s, e.g. the simulator library's ``Simulator.state``) with one :class:`Command`. Line 1
+(pitch) is ``pitch.select_pitch``, done by the caller before resetting the plant; lines 2-4
+happen in :meth:`arm`; line 5 is IMPACT; lines 6-10 SWING; line 11 CATCH; line 12 BRAKE.
+
+Departures from Algorithm 1: CATCH holds the pivot velocity (a = 0) until the bar is stuck,
+so the clamp does not fight a large swing acceleration, and only then BRAKE stops the arm;
+IDLE, DONE and ABORTED answer with a hold command (clamp force, brake any pivot motion), so
+the bar is never left loose. The goal is relative to the gripper: the ellipse uses
+theta - theta_d (= phi - phi_d at constant pitch) and E_d uses the measured pitch. The
+default law is not the bare eq. (18) but the friction-aware one of ``energy_law``
+(``law='paper'`` gives the bare law, with the eq. 11 grip as printed).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any
+
+from swingup_controller import energy_law, grip
+from swingup_controller.config import ControllerConfig
+from swingup_controller.goal import distance_ahead, in_ellipse, wrap
+from swingup_controller.impact import impact_acceleration
+from swingup_sim.bar import BarParams, energy, goal_energy
+
+#: ObjectState.contact value for a slipping bar.
+SLIP = 1
+#: Largest |measured pitch - goal pitch| accepted at the start, rad.
+PITCH_TOLERANCE = 0.01
+
+
+class Phase(IntEnum):
+    """Algorithm 1 phases; the values are GripperCommand's phase constants."""
+
+    IDLE = 0
+    IMPACT = 1
+    SWING = 2
+    CATCH = 3
+    BRAKE = 4
+    DONE = 5
+    ABORTED = 6
+
+
+ACTIVE = (Phase.IMPACT, Phase.SWING, Phase.CATCH, Phase.BRAKE)
+
+
+@dataclass(frozen=True)
+class RegraspGoal:
+    """One regrasp (swingup_interfaces/srv/ArmController); None, NaN or 0 = config default."""
+
+    episode: int
+    theta_goal: float
+    pitch: float
+    gain: float | None = None
+    impact: float | None = None
+    tolerance: float | None = None
+    timeout: float | None = None
+
+
+@dataclass(frozen=True)
+class Command:
+    """The answer to one state: what the arm and the gripper do during the next step."""
+
+    pivot_acceleration: float  # m/s^2
+    normal_force: float  # N, per jaw
+    phase: Phase
+
+
+@dataclass
+class Record:
+    """What happened in the last regrasp (sim times in s from the impact start)."""
+
+    phase: Phase = Phase.IDLE
+    reason: str = ""
+    catch_time: float = math.nan
+    energy_error_at_catch: float = math.nan  # J, E - E_d
+    peak_pivot_acceleration: float = 0.0  # m/s^2, largest |commanded|
+    theta_final: float = math.nan  # rad, when DONE
+    theta_dot_final: float = math.nan  # rad/s, when DONE
+    steps: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _default(value: float | None, fallback: float) -> float:
+    """None, NaN and 0 mean 'use the configured default' (as in srv/Regrasp)."""
+    if value is None or math.isnan(value) or value == 0.0:
+        return fallback
+    return float(value)
+
+
+class RegraspController:
+    """Algorithm 1 for one bar: arm a goal, then call :meth:`update` once per state."""
+
+    def __init__(self, bar: BarParams, cfg: ControllerConfig) -> None:
+        self.bar = bar
+        self.cfg = cfg
+        self.phase = Phase.IDLE
+        self.record = Record()
+        self._goal: RegraspGoal | None = None
+        self._gain = cfg.gain
+        self._impact = cfg.impact
+        self._tolerance = cfg.tolerance
+        self._timeout = cfg.timeout_s
+        self._reset_episode_state()
+        self._last_key: tuple[int, int] | None = None
+        self._last_cmd = Command(0.0, 0.0, Phase.IDLE)
+
+    def _reset_episode_state(self) -> None:
+        self._started = False
+        self._t_start = math.nan
+        self._t_catch = math.nan
+        self._last_step = -1
+        self._last_t = math.nan
+        self._impact_accel = 0.0
+        self._force = 0.0
+        self._grip = 0.0
+        self._bias = self.cfg.energy_bias * 2.0 * self.bar.mgl
+        self._decel = self.cfg.brake_decel
+        self._clamp_force = self.cfg.max_normal_force
+
+    # -- commands from outside -----------------------------------------------------------
+
+    @property
+    def active(self) -> bool:
+        """A regrasp is under way (IMPACT, SWING, CATCH or BRAKE)."""
+        return self.phase in ACTIVE
+
+    @property
+    def goal(self) -> RegraspGoal | None:
+        return self._goal
+
+    def arm(self, goal: RegraspGoal) -> tuple[bool, str]:
+        """Lines 2-4: accept a goal; the impact starts with the first state of its episode."""
+        if self.active:
+            return False, f"busy: a regrasp is in phase {self.phase.name}"
+        values = (goal.theta_goal, goal.pitch)
+        if not all(math.isfinite(v) for v in values):
+            return False, "theta_goal and pitch must be finite"
+        gain = _default(goal.gain, self.cfg.gain)
+        impact = _default(goal.impact, self.cfg.impact)
+        tolerance = _default(goal.tolerance, self.cfg.tolerance)
+        timeout = _default(goal.timeout, self.cfg.timeout_s)
+        for name, value in (("gain", gain), ("impact", impact), ("tolerance", tolerance),
+                            ("timeout", timeout)):
+            if not math.isfinite(value) or value <= 0.0:
+                return False, f"{name} must be a finite number > 0, got {value!r}"
+        self._goal = goal
+        self._gain, self._impact, self._tolerance, self._timeout = gain, impact, tolerance, timeout
+        self._reset_episode_state()
+        self.record = Record(phase=Phase.IMPACT)
+        self.phase = Phase.IMPACT
+        self._last_key = None  # the state we answered IDLE to gets a fresh answer now
+        return True, (f"armed for episode {goal.episode}: theta_goal {goal.theta_goal:.4f} rad, "
+                      f"pitch {goal.pitch:.4f} rad")
+
+    def cancel(self, reason: str = "cancelled") -> bool:
+        """Abort a regrasp under way (the bar is then clamped and the arm braked)."""
+        if not self.active:
+            return False
+        self._abort(f"cancelled: {reason}")
+        return True
+
+    # -- the control step ----------------------------------------------------------------
+
+    def update(self, state: Any) -> Command:
+        """Answer one state; a repeated (episode, step) gets the same command again."""
+        key = (int(state.episode), int(state.step))
+        if key == self._last_key:
+            return self._last_cmd
+        cmd = self._step(state)
+        self._last_key, self._last_cmd = key, cmd
+        return cmd
+
+    def _step(self, state: Any) -> Command:
+        if self.active:
+            self._supervise(state)
+        elif self._goal is not None and state.episode != self._goal.episode:
+            self.phase = Phase.IDLE  # a new episode (reset) ends the last one's DONE/ABORTED
+        if self.phase == Phase.IMPACT:
+            return self._impact_step(state)
+        if self.phase == Phase.SWING:
+            return self._swing_step(state)
+        if self.phase == Phase.CATCH:
+            return self._catch_step(state)
+        if self.phase == Phase.BRAKE:
+            return self._brake_step(state)
+        return self._hold(state, self.phase)
+
+    def _supervise(self, state: Any) -> None:
+        """Episode, lost-state, linear-slip and timeout checks of an active regrasp."""
+        goal = self._goal
+        assert goal is not None
+        if not self._started:
+            if state.episode != goal.episode:
+                return  # a state from before the reset: held until our episode starts
+            self._start(state)
+            return
+        if state.episode != goal.episode:
+            self._abort(f"lost state: episode changed {goal.episode} -> {state.episode}")
+        elif state.step != self._last_step + 1:
+            self._abort(f"lost state: step {self._last_step} followed by {state.step}")
+        elif state.t - self._last_t > self.cfg.lost_state_periods * self.cfg.control_period_s:
+            self._abort(f"lost state: {state.t - self._last_t:.4f} s since the previous state")
+        elif state.linear_slip:
+            self._abort(f"linear slip at t = {state.t - self._t_start:.3f} s")
+        else:
+            self._check_timeout(state)
+        self._last_step, self._last_t = int(state.step), float(state.t)
+
+    def _start(self, state: Any) -> None:
+        goal = self._goal
+        assert goal is not None
+        self._started = True
+        self._t_start = float(state.t)
+        self._last_step, self._last_t = int(state.step), float(state.t)
+        if abs(wrap(state.psi - goal.pitch)) > PITCH_TOLERANCE:
+            self._abort(f"pitch mismatch: plant at {state.psi:.4f} rad, goal {goal.pitch:.4f}")
+            return
+        phi_d = wrap(goal.theta_goal + state.psi)
+        self._impact_accel = impact_acceleration(self._impact, state.phi, phi_d)
+
+    def _check_timeout(self, state: Any) -> None:
+        # Half a period of slack: sim times are sums of periods, not exact multiples.
+        slack = 0.5 * self.cfg.control_period_s
+        elapsed = state.t - self._t_start
+        if self.phase in (Phase.IMPACT, Phase.SWING) and elapsed > self._timeout + slack:
+            self._abort(f"timeout: no catch within {self._timeout:.3f} s")
+        elif (self.phase in (Phase.CATCH, Phase.BRAKE)
+              and state.t - self._t_catch > self.cfg.settle_timeout_s + slack):
+            self._abort(f"timeout: not at rest {self.cfg.settle_timeout_s:.3f} s after the catch")
+
+    def _abort(self, reason: str) -> None:
+        self.phase = Phase.ABORTED
+        self.record.phase = Phase.ABORTED
+        self.record.reason = reason
+
+    # -- phases --------------------------------------------------------------------------
+
+    def _phi_goal(self, state: Any) -> float:
+        assert self._goal is not None
+        return wrap(self._goal.theta_goal + state.psi)
+
+    def _impact_step(self, state: Any) -> Command:
+        """Line 5: a(0) = delta g for Delta t, with the eq. (11) grip so the bar is released."""
+        if not self._started:
+            return self._hold(state, Phase.IMPACT)
+        if state.t - self._t_start >= self.cfg.impact_duration_s - 0.5 * self.cfg.control_period_s:
+            self.phase = Phase.SWING
+            return self._swing_step(state)
+        return self._swing_command(state, self._impact_accel, Phase.IMPACT)
+
+    def _swing_step(self, state: Any) -> Command:
+        """Lines 6-10: the energy law until the state enters the goal ellipse."""
+        assert self._goal is not None
+        phi_d = self._phi_goal(state)
+        err = wrap(state.theta - self._goal.theta_goal)
+        if in_ellipse(phi_d + err, state.phi_dot, phi_d, self.cfg.velocity_weight_s,
+                      self._tolerance):
+            return self._enter_catch(state, phi_d)
+        e_goal = goal_energy(self.bar, phi_d)
+        if self.cfg.law == "paper":
+            a = energy_law.swing_acceleration(
+                self.bar, self._gain, state.phi, state.phi_dot, e_goal, 0.0, False, 1.0,
+                self.cfg.accel_limit)
+            return self._swing_command(state, a, Phase.SWING)
+        return self._compensated_step(state, phi_d, e_goal)
+
+    def _compensated_step(self, state: Any, phi_d: float, e_goal: float) -> Command:
+        """Eq. (18) aimed at E* with one-sided friction compensation and the bleed."""
+        cfg = self.cfg
+        dist = distance_ahead(state.phi, state.phi_dot, phi_d)
+        target = energy_law.target_energy(e_goal, self._bias, dist, cfg.bleed_window_rad)
+        bleed = 0.0
+        if dist <= cfg.bleed_window_rad:
+            excess = energy(self.bar, state.phi, state.phi_dot) - e_goal
+            bleed = min(energy_law.bleed_force(excess, dist, self.bar.nu), cfg.max_normal_force)
+        grip_force = self._grip
+        for _ in range(2):  # the grip force depends on a, a on the force to compensate
+            a = energy_law.swing_acceleration(
+                self.bar, self._gain, state.phi, state.phi_dot, target,
+                max(0.0, grip_force - bleed), True, cfg.compensation_cos_min, cfg.accel_limit)
+            grip_force = self._grip = self._swing_force(state, a, bleed, iterations=1)
+        self._force = max(grip_force, bleed)
+        return self._command(a, self._force, Phase.SWING)
+
+    def _swing_force(self, state: Any, a: float, floor: float = 0.0,
+                     iterations: int = 2) -> float:
+        return grip.swing_force(self.bar, state.phi, state.phi_dot, a, self.cfg.physical_slip,
+                                self.cfg.grip_margin, self._grip, self.cfg.max_normal_force,
+                                floor, iterations)
+
+    def _swing_command(self, state: Any, a: float, phase: Phase) -> Command:
+        self._grip = self._force = self._swing_force(state, a)
+        return self._command(a, self._force, phase)
+
+    def _enter_catch(self, state: Any, phi_d: float) -> Command:
+        self.phase = Phase.CATCH
+        self._t_catch = float(state.t)
+        self.record.catch_time = self._t_catch - self._t_start
+        self.record.energy_error_at_catch = (
+            energy(self.bar, state.phi, state.phi_dot) - goal_energy(self.bar, phi_d))
+        self._plan_brake(state.phi, state.pivot_velocity)
+        return self._catch_step(state)
+
+    def _plan_brake(self, phi: float, velocity: float) -> None:
+        """The brake's acceleration and the clamp force that holds the bar through it."""
+        cfg = self.cfg
+        decel = grip.brake_limit(self.bar, phi, velocity, cfg.brake_decel, cfg.clamp_margin,
+                                 cfg.max_normal_force)
+        self._decel = decel
+        self._clamp_force = grip.clamp_force(
+            self.bar, phi, (0.0, -energy_law.sign(velocity) * decel), cfg.clamp_margin,
+            cfg.physical_slip, cfg.max_normal_force)
+
+    def _stuck(self, state: Any) -> bool:
+        slipping = getattr(state, "contact", 0) == SLIP
+        return not slipping and abs(state.theta_dot) <= self.cfg.stick_velocity
+
+    def _escaped(self, state: Any) -> bool:
+        assert self._goal is not None
+        error = abs(wrap(state.theta - self._goal.theta_goal))
+        return error > self.cfg.escape_tolerance
+
+    def _catch_step(self, state: Any) -> Command:
+        """Line 11: clamp with f_N > |tau_t|/gamma, pivot velocity held until the bar sticks."""
+        if self._escaped(state):
+            self._abort(f"the clamp lost the bar: {math.degrees(state.theta):.2f} deg, goal "
+                        f"{math.degrees(self._goal.theta_goal):.2f} deg")
+            return self._hold(state, Phase.ABORTED)
+        if self._stuck(state):
+            self.phase = Phase.BRAKE
+            return self._brake_step(state)
+        return self._command(0.0, self._clamp_force, Phase.CATCH)
+
+    def _brake_step(self, state: Any) -> Command:
+        """Line 12: stop the arm within the deceleration limit while clamped."""
+        if self._escaped(state):
+            self._abort(f"the bar slipped during the brake: {math.degrees(state.theta):.2f} deg")
+            return self._hold(state, Phase.ABORTED)
+        if abs(state.pivot_velocity) <= self.cfg.rest_velocity and self._stuck(state):
+            self.phase = Phase.DONE
+            self.record.phase = Phase.DONE
+            self.record.theta_final = float(state.theta)
+            self.record.theta_dot_final = float(state.theta_dot)
+            return self._hold(state, Phase.DONE)
+        a = grip.brake_acceleration(state.pivot_velocity, self._decel, self.cfg.control_period_s)
+        return self._command(a, self._clamp_force, Phase.BRAKE)
+
+    def _hold(self, state: Any, phase: Phase) -> Command:
+        """IDLE/DONE/ABORTED (and IMPACT before its episode): clamp and brake the pivot."""
+        v = state.pivot_velocity
+        # At rest: clamp against gravity only; the residual (<= rest_velocity / period) is
+        # still braked, well within the clamp's margin.
+        self._plan_brake(state.phi, 0.0 if abs(v) <= self.cfg.rest_velocity else v)
+        a = grip.brake_acceleration(v, self._decel, self.cfg.control_period_s)
+        return Command(a, self._clamp_force, phase)
+
+    def _command(self, a: float, force: float, phase: Phase) -> Command:
+        self.record.steps += 1
+        peak = self.record.peak_pivot_acceleration
+        self.record.peak_pivot_acceleration = max(peak, abs(a))
+        return Command(a, force, phase)

@@ -1,0 +1,149 @@
+"""The controller's parameters (Algorithm 1, Section IV) as one validated dataclass.
+
+Pure Python, no rclpy. ``ControllerConfig`` is loaded from ``config/controller.yaml`` (node
+name ``controller``) with :func:`load`, or declared as ROS parameters by the node via
+``swingup_sim.ros_params.declare``; both go through the dataclass validation, so a bad value
+is refused with the same message everywhere. Every field's doc string carries its unit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from swingup_sim.params import (
+    ConfigError,
+    build,
+    doc,
+    load_files,
+    require_non_negative,
+    require_positive,
+)
+
+#: Parameter prefix of the controller group in the YAML files and on the nodes.
+PREFIX = "controller."
+#: ``law`` values: the paper's bare eq. (18), or eq. (18) plus friction compensation.
+LAWS = ("compensated", "paper")
+#: ``slip_model`` values, as ``swingup_sim.bar.pivot_reaction(physical=...)``.
+SLIP_MODELS = ("physical", "paper")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains, tolerances and limits of the swing-up regrasp controller (SI units, radians)."""
+
+    gain: float = doc("Gamma of the energy law eq. (18), m s^-1 J^-1", default=80.0)
+    impact: float = doc("delta of the initial impact eq. (20), m/s^2", default=5.0)
+    impact_duration_s: float = doc("Delta t of the initial impact (Algorithm 1 line 5), s",
+                                   default=0.02)
+    tolerance: float = doc("epsilon of the goal ellipse eq. (22), rad", default=0.005)
+    velocity_weight_s: float = doc(
+        "w in H = diag(1, w^2) of eq. (22): phi_dot is weighted by this time constant, s",
+        default=0.02)
+    lambda_rad: float = doc("lambda of eq. (24): least distance of phi_d from upright, rad",
+                            default=math.radians(10.0))
+    law: str = doc("energy law: 'compensated' (eq. 18 + friction compensation of eq. 14) or "
+                   "'paper' (bare eq. 18)", default="compensated")
+    compensation_cos_min: float = doc(
+        "saturation of the friction compensation: |cos phi| is floored at this value, 1",
+        default=0.2)
+    energy_bias: float = doc(
+        "compensated law: target E_d + this fraction of the energy range 2 m g l, 1",
+        default=0.01)
+    bleed_window_rad: float = doc(
+        "compensated law: angle before the goal over which the gripper bleeds the bias, rad",
+        default=math.radians(20.0))
+    slip_model: str = doc("linear-slip model of eq. (10)-(11), as the simulator's: "
+                          "'physical' (m (a_COM - g)) or 'paper' (m a_COM)", default="physical")
+    grip_margin: float = doc("factor on the eq. (11) grip force during the swing, 1",
+                             default=1.0)
+    accel_limit: float = doc("limit on |pivot acceleration| commanded, m/s^2", default=40.0)
+    brake_decel: float = doc("largest pivot deceleration of the brake (line 12), m/s^2",
+                             default=20.0)
+    clamp_margin: float = doc("factor on |tau_t|/gamma of the clamp force (line 11), 1",
+                              default=1.2)
+    max_normal_force: float = doc(
+        "largest per-jaw normal force commanded (the simulator clips at its own), N",
+        default=100.0)
+    stick_velocity: float = doc("|theta_dot| below which the bar counts as stuck, rad/s",
+                                default=0.01)
+    escape_tolerance: float = doc(
+        "after the catch, |theta - theta_d| beyond which the clamp has lost the bar, rad",
+        default=math.radians(2.0))
+    rest_velocity: float = doc("|pivot velocity| below which the arm counts as at rest, m/s",
+                               default=1e-4)
+    control_period_s: float = doc("control period (one lockstep step), s", default=0.001)
+    lost_state_periods: float = doc(
+        "a state later than this many control periods after the previous one is lost, 1",
+        default=1.5)
+    timeout_s: float = doc("sim time from the impact to the catch before aborting, s",
+                           default=3.0)
+    settle_timeout_s: float = doc("sim time from the catch to DONE before aborting, s",
+                                  default=2.0)
+    min_energy_gap: float = doc(
+        "pitch selection: least |E_d - E_o| as a fraction of the energy range 2 m g l, 1",
+        default=0.05)
+    reach_limit_m: float = doc(
+        "pitch selection: largest horizontal pivot excursion |x - x_0| either way, m "
+        "(UR5 at the simulator's default pivot: 0.37 m to the singularity margin)",
+        default=0.35)
+    pitch_step_rad: float = doc("pitch selection: candidate grid spacing, rad",
+                                default=math.radians(5.0))
+    pitch_rollouts: int = doc("pitch selection: model rollouts tried at most, 1", default=72)
+
+    def __post_init__(self) -> None:
+        require_positive(
+            self, "gain", "impact", "impact_duration_s", "tolerance", "velocity_weight_s",
+            "lambda_rad", "compensation_cos_min", "bleed_window_rad", "grip_margin",
+            "accel_limit", "brake_decel",
+            "clamp_margin", "max_normal_force", "stick_velocity", "escape_tolerance",
+            "rest_velocity",
+            "control_period_s", "lost_state_periods", "timeout_s", "settle_timeout_s",
+            "reach_limit_m", "pitch_step_rad",
+        )
+        require_non_negative(self, "min_energy_gap", "energy_bias")
+        self._check_choices()
+        self._check_ranges()
+
+    def _check_choices(self) -> None:
+        if self.law not in LAWS:
+            raise ValueError(f"law must be one of {', '.join(LAWS)}, got {self.law!r}")
+        if self.slip_model not in SLIP_MODELS:
+            raise ValueError(
+                f"slip_model must be one of {', '.join(SLIP_MODELS)}, got {self.slip_model!r}"
+            )
+
+    def _check_ranges(self) -> None:
+        if self.compensation_cos_min > 1.0:
+            raise ValueError(f"compensation_cos_min must be <= 1, got {self.compensation_cos_min}")
+        if self.clamp_margin <= 1.0:
+            raise ValueError(f"clamp_margin must be > 1 (line 11 needs f_N > |tau_t|/gamma), "
+                             f"got {self.clamp_margin}")
+        if self.lambda_rad >= math.pi:
+            raise ValueError(f"lambda_rad must be < pi, got {self.lambda_rad}")
+        if self.lost_state_periods < 1.0:
+            raise ValueError(f"lost_state_periods must be >= 1, got {self.lost_state_periods}")
+        if self.min_energy_gap >= 1.0:
+            raise ValueError(f"min_energy_gap must be < 1, got {self.min_energy_gap}")
+        if self.pitch_rollouts < 1:
+            raise ValueError(f"pitch_rollouts must be >= 1, got {self.pitch_rollouts}")
+
+    @property
+    def physical_slip(self) -> bool:
+        """The ``physical`` flag of ``swingup_sim.bar.grip_force``."""
+        return self.slip_model == "physical"
+
+
+def load(paths: list[str | Path], node_name: str = "controller") -> ControllerConfig:
+    """``ControllerConfig`` from ROS parameter files (later files override earlier ones).
+
+    The controller's keys are ``controller.*`` (config/controller.yaml puts them under
+    ``/**``, so the controller and the supervisor read the same values); an unknown
+    ``controller.*`` key is refused as a typo.
+    """
+    values = load_files(paths, node_name)
+    return build(ControllerConfig, values, PREFIX, strict=True)
+
+
+__all__ = ["LAWS", "SLIP_MODELS", "ConfigError", "ControllerConfig", "load"]

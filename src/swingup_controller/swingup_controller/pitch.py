@@ -1,0 +1,259 @@
+"""Pitch selection, Algorithm 1 line 1: constraints (23)-(26) and an automatic choice.
+
+The pitch psi is constant through the regrasp and sets phi_o = theta_o + psi and
+phi_d = theta_d + psi (line 2). :func:`check_pitch` tells whether a pitch is usable and why
+not; :func:`select_pitch` chooses one when the caller leaves it open. Angles are wrapped to
+(-pi, pi] (``bar.wrap_angle``); psi = 0 is the gripper pointing up.
+
+Constraints, in the order checked (the first failure is the reason given):
+
+1. The paper's case split: swing-up (23) E(phi_d, 0) > E(phi_o, 0), swing-down (25) the
+   reverse. Added: the gap |E_d - E_o| must be at least ``min_energy_gap`` of the energy
+   range 2 m g l (a nearly level regrasp leaves the law, eq. 18, almost nothing to do and
+   the impact alone decides where the bar goes).
+2. Swing-up: (24) |phi_d| >= lambda (the bar must not reach the upright and fall over).
+   Departure: also required for swing-down, where a goal near the upright is as hard to
+   catch.
+3. Swing-down: (26) sgn(phi_o) != sgn(phi_d) (the bar passes the bottom and arrives at the
+   goal rising, so it can arrive at rest).
+4. Added, from the friction model (eqs. 4, 11): the bar must break free at the impact,
+   |tau_t(phi_o, a(0))| > 2 gamma f_N(eq. 11), or it never starts; and gravity at the goal
+   must exceed the static capacity under the swing grip by ``STICK_MARGIN``, or the bar can
+   stick near (not at) the goal, where the energy law has no authority left (a = 0 when
+   phi_dot = 0) and the regrasp stalls. This excludes goals within a few degrees of the
+   bottom.
+5. Added (with ``rollout=True``): a closed-loop run of the controller on the fast model of
+   ``swingup_controller.rollout`` (friction on) must reach DONE, and the horizontal pivot
+   excursion from the start, x - x_0 including the brake, must stay within the arm's reach:
+   +-``reach_limit_m`` by default (the simulator's UR5 at its default pivot has 0.37 m
+   either way), or the (lowest, highest) x - x_0 the caller passes as ``reach`` (e.g. from
+   ``Simulator.travel_limits`` and the start pivot).
+
+Criterion of :func:`select_pitch` (documented choice, the paper leaves psi to the user):
+candidates on a grid of ``pitch_step_rad`` in (-pi, pi] that pass 1-4 are ranked by their
+smallest *relative* margin (maximin), each margin being (value - threshold) / threshold:
+the goal's distance from the upright against lambda, the energy gap against its minimum,
+gravity at the goal against the stick limit, the impact's torque against breakaway. The
+candidates are rolled out (5) in that order, at most ``pitch_rollouts`` of them, until
+three pass; among those the one whose smallest margin, now including the reach margin
+(reach - excursion) / reach, is largest is returned. A rollout stops as soon as the pivot
+leaves the reach, so rejected candidates are cheap.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
+from swingup_controller.config import ControllerConfig
+from swingup_controller.impact import impact_acceleration
+from swingup_controller.rollout import ModelPlant, RolloutResult, run
+from swingup_sim.bar import (
+    BarParams,
+    angular_acceleration,
+    drive_torque,
+    grip_force,
+    wrap_angle,
+)
+
+#: Gravity at the goal must exceed the static capacity under the swing grip by this factor.
+STICK_MARGIN = 2.0
+#: select_pitch stops after this many candidates passed their rollout and takes the best.
+ACCEPTED_ROLLOUTS = 3
+#: Breakaway at the impact needs the net torque above the static capacity by this factor.
+BREAKAWAY_MARGIN = 1.2
+
+
+@dataclass(frozen=True)
+class PitchAssessment:
+    """Result of the analytic checks 1-4 for one pitch."""
+
+    ok: bool
+    reason: str
+    margin: float  # smallest relative margin (maximin score); -inf when not ok
+    swing_up: bool
+
+
+def _gap(phi_o: float, phi_d: float) -> float:
+    """(E_d - E_o) / (2 m g l) for the bar at rest: (cos phi_d - cos phi_o) / 2."""
+    return 0.5 * (math.cos(phi_d) - math.cos(phi_o))
+
+
+def _static_ratio(bar: BarParams, phi: float, a: float, physical: bool) -> float:
+    """|tau_t| at rest over the static capacity 2 gamma f_N under the eq. (11) grip."""
+    tau_t = drive_torque(bar, phi, a)
+    phi_ddot = angular_acceleration(bar, phi, a, 0.0)
+    force = grip_force(bar, phi, 0.0, phi_ddot, a, physical)
+    capacity = 2.0 * bar.gamma * force
+    return math.inf if capacity <= 0.0 else abs(tau_t) / capacity
+
+
+def assess(theta_o: float, theta_d: float, psi: float, bar: BarParams,
+           cfg: ControllerConfig) -> PitchAssessment:
+    """Checks 1-4 (no rollout) with the smallest relative margin."""
+    if not all(math.isfinite(v) for v in (theta_o, theta_d, psi)):
+        return PitchAssessment(False, "theta_initial, theta_goal and pitch must be finite",
+                               -math.inf, False)
+    phi_o, phi_d = wrap_angle(theta_o + psi), wrap_angle(theta_d + psi)
+    where = (f"psi {math.degrees(wrap_angle(psi)):.1f} deg: phi_o {math.degrees(phi_o):.1f}, "
+             f"phi_d {math.degrees(phi_d):.1f} deg")
+    gap = _gap(phi_o, phi_d)
+    up = gap > 0.0
+    if gap == 0.0 or abs(gap) < cfg.min_energy_gap:
+        return _fail(f"{where}: neither (23) nor (25) holds with the least energy gap "
+                     f"(|E_d - E_o| = {abs(gap):.3f} of 2mgl < {cfg.min_energy_gap:.3f})", up)
+    if abs(phi_d) < cfg.lambda_rad:
+        eq = "(24)" if up else "(24) (applied to swing-down too)"
+        return _fail(f"{where}: {eq} fails, goal {math.degrees(abs(phi_d)):.1f} deg from "
+                     f"upright < lambda {math.degrees(cfg.lambda_rad):.1f} deg", up)
+    if not up and _sign(phi_o) == _sign(phi_d):
+        return _fail(f"{where}: swing-down but (26) fails, phi_o and phi_d on the same side "
+                     "of the vertical", up)
+    a0 = impact_acceleration(cfg.impact, phi_o, phi_d)
+    breakaway = _static_ratio(bar, phi_o, a0, cfg.physical_slip)
+    if breakaway < BREAKAWAY_MARGIN:
+        return _fail(f"{where}: the impact cannot break the bar free (|tau_t| is "
+                     f"{breakaway:.2f} x the static capacity)", up)
+    stick = _static_ratio(bar, phi_d, 0.0, cfg.physical_slip)
+    if stick < STICK_MARGIN:
+        return _fail(f"{where}: the bar could stick short of the goal (gravity there is "
+                     f"{stick:.2f} x the static capacity < {STICK_MARGIN})", up)
+    margins = (
+        (abs(phi_d) - cfg.lambda_rad) / cfg.lambda_rad,
+        (abs(gap) - cfg.min_energy_gap) / max(cfg.min_energy_gap, 0.01),
+        (stick - STICK_MARGIN) / STICK_MARGIN,
+        (breakaway - BREAKAWAY_MARGIN) / BREAKAWAY_MARGIN,
+    )
+    kind = "swing-up (23)-(24)" if up else "swing-down (25)-(26)"
+    return PitchAssessment(True, f"{where}: {kind} hold", min(margins), up)
+
+
+def _fail(reason: str, up: bool) -> PitchAssessment:
+    return PitchAssessment(False, reason, -math.inf, up)
+
+
+def _sign(x: float) -> int:
+    return (x > 0.0) - (x < 0.0)
+
+
+Reach = tuple[float, float]
+
+
+def default_reach(cfg: ControllerConfig) -> Reach:
+    """(lowest, highest) x - x_0 allowed: +-``reach_limit_m``."""
+    return -cfg.reach_limit_m, cfg.reach_limit_m
+
+
+def rollout(theta_o: float, theta_d: float, psi: float, bar: BarParams,
+            cfg: ControllerConfig, reach: Reach = (-math.inf, math.inf)) -> RolloutResult:
+    """Algorithm 1 on the fast model (friction on), from rest at theta_o to DONE/ABORTED.
+
+    Stops early once the pivot leaves ``reach`` = (lowest, highest) x - x_0, m.
+    """
+    plant = ModelPlant(bar, friction=True, period=cfg.control_period_s)
+    plant.reset(theta_o, psi, theta_d)
+    goal = RegraspGoal(plant.state.episode, theta_d, psi)
+    controller = RegraspController(bar, cfg)
+    return run(controller, plant, goal, cfg.timeout_s + cfg.settle_timeout_s, reach=reach)
+
+
+def _rollout_verdict(result: RolloutResult, reach: Reach) -> tuple[bool, str, float]:
+    """(ok, reason, reach margin) of a rollout."""
+    lo, hi = result.pivot_excursion
+    if lo < reach[0] or hi > reach[1]:
+        return False, (f"expected pivot excursion {lo:+.3f}..{hi:+.3f} m exceeds the reach "
+                       f"{reach[0]:+.3f}..{reach[1]:+.3f} m"), -math.inf
+    if result.phase != Phase.DONE:
+        return False, f"the model rollout does not finish: {result.reason}", -math.inf
+    margin = min((lo - reach[0]) / -reach[0] if reach[0] < 0.0 else 1.0,
+                 (reach[1] - hi) / reach[1] if reach[1] > 0.0 else 1.0)
+    return True, (f"model: catch at {result.catch_time:.3f} s, pivot excursion "
+                  f"{lo:+.3f}..{hi:+.3f} m"), margin
+
+
+def check_pitch(theta_o: float, theta_d: float, psi: float, bar: BarParams | None = None,
+                cfg: ControllerConfig | None = None, rollout_check: bool = True,
+                reach: Reach | None = None) -> tuple[bool, str]:
+    """Whether ``psi`` (rad) is usable for theta_o -> theta_d (rad), and why (checks 1-5).
+
+    ``reach``: the (lowest, highest) pivot x - x_0 (m) the arm allows from where the
+    regrasp starts; default +-``cfg.reach_limit_m``.
+    """
+    bar = bar or BarParams()
+    cfg = cfg or ControllerConfig()
+    reach = reach or default_reach(cfg)
+    verdict = assess(theta_o, theta_d, psi, bar, cfg)
+    if not verdict.ok or not rollout_check:
+        return verdict.ok, verdict.reason
+    result = rollout(theta_o, theta_d, psi, bar, cfg, reach=reach)
+    ok, why, _ = _rollout_verdict(result, reach)
+    return ok, f"{verdict.reason}; {why}"
+
+
+def candidates(step: float) -> list[float]:
+    """Pitches on a grid of ``step`` rad covering (-pi, pi], 0 included."""
+    n = max(1, round(math.pi / step))
+    return [k * math.pi / n for k in range(-n + 1, n + 1)]
+
+
+def select_pitch(theta_o: float, theta_d: float, bar: BarParams | None = None,
+                 cfg: ControllerConfig | None = None, reach: Reach | None = None
+                 ) -> tuple[float | None, str]:
+    """A pitch (rad) for theta_o -> theta_d by the maximin criterion, or None and why.
+
+    ``reach`` as for :func:`check_pitch`.
+    """
+    bar = bar or BarParams()
+    cfg = cfg or ControllerConfig()
+    reach = reach or default_reach(cfg)
+    ranked = _ranked(theta_o, theta_d, bar, cfg)
+    if not ranked:
+        return None, _no_candidate_reason(theta_o, theta_d, bar, cfg)
+    best: tuple[float, float, str] | None = None
+    failures: list[str] = []
+    passed = 0
+    for verdict, psi in ranked[: cfg.pitch_rollouts]:
+        result = rollout(theta_o, theta_d, psi, bar, cfg, reach=reach)
+        ok, why, reach_margin = _rollout_verdict(result, reach)
+        if not ok:
+            failures.append(f"psi {math.degrees(psi):.1f} deg: {why}")
+            continue
+        score = min(verdict.margin, reach_margin)
+        if best is None or score > best[0]:
+            best = (score, psi, f"{verdict.reason}; {why}; smallest margin {score:.2f}")
+        passed += 1
+        if passed >= ACCEPTED_ROLLOUTS:
+            break
+    if best is None:
+        return None, (f"no pitch: {len(ranked)} pass (23)-(26) and the margins, but the "
+                      f"{len(failures)} tried fail in the model: " + "; ".join(failures[:3]))
+    return best[1], best[2]
+
+
+def _ranked(theta_o: float, theta_d: float, bar: BarParams, cfg: ControllerConfig
+            ) -> list[tuple[PitchAssessment, float]]:
+    """Candidates passing checks 1-4, best margin first."""
+    ranked = []
+    for psi in candidates(cfg.pitch_step_rad):
+        verdict = assess(theta_o, theta_d, psi, bar, cfg)
+        if verdict.ok:
+            ranked.append((verdict, psi))
+    ranked.sort(key=lambda item: -item[0].margin)
+    return ranked
+
+
+def _no_candidate_reason(theta_o: float, theta_d: float, bar: BarParams,
+                         cfg: ControllerConfig) -> str:
+    """Why no grid pitch passes: the most frequent first-failing check."""
+    if not (math.isfinite(theta_o) and math.isfinite(theta_d)):
+        return "theta_initial and theta_goal must be finite"
+    if abs(wrap_angle(theta_d - theta_o)) < 1e-9:
+        return "no pitch: the goal equals the initial angle, there is nothing to regrasp"
+    counts: dict[str, int] = {}
+    for psi in candidates(cfg.pitch_step_rad):
+        reason = assess(theta_o, theta_d, psi, bar, cfg).reason.split(": ", 2)[-1]
+        key = reason.split(",")[0].split("(|")[0].strip()
+        counts[key] = counts.get(key, 0) + 1
+    summary = "; ".join(f"{n} x {k}" for k, n in sorted(counts.items(), key=lambda kv: -kv[1]))
+    return f"no pitch on the {math.degrees(cfg.pitch_step_rad):.1f} deg grid passes: {summary}"

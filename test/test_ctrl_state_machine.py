@@ -1,0 +1,187 @@
+"""Algorithm 1 as a state machine: transitions, holds, duplicates and every abort reason."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
+from swingup_controller.config import ControllerConfig
+from swingup_controller.rollout import ModelPlant, ModelState, run
+from swingup_sim.bar import BarParams, drive_torque
+
+BAR = BarParams()
+CFG = ControllerConfig()
+D = math.radians
+THETA_O, THETA_D, PSI = D(80), D(-110), D(130)
+
+
+def _armed(cfg: ControllerConfig = CFG, **goal) -> tuple[RegraspController, ModelPlant]:
+    plant = ModelPlant(BAR, friction=True)
+    plant.reset(THETA_O, PSI, THETA_D)
+    ctl = RegraspController(BAR, cfg)
+    values = {"episode": plant.state.episode, "theta_goal": THETA_D, "pitch": PSI, **goal}
+    ok, message = ctl.arm(RegraspGoal(**values))
+    assert ok, message
+    return ctl, plant
+
+
+def _drive(ctl: RegraspController, plant: ModelPlant, steps: int) -> list[Phase]:
+    phases = []
+    for _ in range(steps):
+        cmd = ctl.update(plant.state)
+        phases.append(cmd.phase)
+        plant.step(cmd.pivot_acceleration, cmd.normal_force)
+    return phases
+
+
+def test_idle_holds_and_brakes():
+    ctl = RegraspController(BAR, CFG)
+    state = ModelState(phi=D(20), psi=PSI, theta=D(-110), pivot_velocity=0.5)
+    cmd = ctl.update(state)
+    assert cmd.phase == Phase.IDLE
+    assert cmd.pivot_acceleration < 0.0  # braking the moving pivot
+    for a in (0.0, cmd.pivot_acceleration):  # clamp of line 11 through the brake
+        assert cmd.normal_force * BAR.gamma > abs(drive_torque(BAR, D(20), a))
+    still = ctl.update(dataclasses.replace(state, step=1, pivot_velocity=0.0))
+    assert still.pivot_acceleration == 0.0 and still.normal_force > 0.0
+
+
+def test_full_sequence_in_order():
+    ctl, plant = _armed()
+    result = run(ctl, plant, None, 5.0)
+    assert result.phase == Phase.DONE
+    seen: list[Phase] = []
+    ctl2, plant2 = _armed()
+    run(ctl2, plant2, None, 5.0, observer=lambda s, c: seen.append(c.phase))
+    order = [p for i, p in enumerate(seen) if i == 0 or seen[i - 1] != p]
+    assert order == [Phase.IMPACT, Phase.SWING, Phase.CATCH, Phase.BRAKE, Phase.DONE]
+    rec = ctl2.record
+    assert rec.catch_time > 0.0 and rec.peak_pivot_acceleration > CFG.impact
+    assert abs(rec.theta_final - THETA_D) < D(0.5)
+
+
+def test_impact_lasts_delta_t():
+    ctl, plant = _armed()
+    phases = _drive(ctl, plant, 40)
+    n_impact = phases.count(Phase.IMPACT)
+    assert n_impact == round(CFG.impact_duration_s / CFG.control_period_s)
+    assert phases[n_impact] == Phase.SWING
+
+
+def test_waits_for_its_episode():
+    plant = ModelPlant(BAR)
+    plant.reset(THETA_O, PSI, THETA_D)
+    ctl = RegraspController(BAR, CFG)
+    assert ctl.arm(RegraspGoal(plant.state.episode + 1, THETA_D, PSI))[0]
+    cmd = ctl.update(plant.state)  # still the old episode: held
+    assert cmd.phase == Phase.IMPACT and cmd.pivot_acceleration == 0.0
+    plant.reset(THETA_O, PSI, THETA_D)
+    cmd = ctl.update(plant.state)
+    assert cmd.phase == Phase.IMPACT and abs(cmd.pivot_acceleration) == CFG.impact
+
+
+def test_duplicate_step_same_command_no_advance():
+    ctl, plant = _armed()
+    _drive(ctl, plant, 25)
+    first = ctl.update(plant.state)
+    steps = ctl.record.steps
+    again = ctl.update(plant.state)
+    assert again == first and ctl.record.steps == steps
+
+
+def test_arm_refused_while_busy_and_for_bad_goals():
+    ctl, plant = _armed()
+    _drive(ctl, plant, 5)
+    ok, message = ctl.arm(RegraspGoal(plant.state.episode, THETA_D, PSI))
+    assert not ok and "busy" in message
+    fresh = RegraspController(BAR, CFG)
+    assert not fresh.arm(RegraspGoal(1, math.nan, PSI))[0]
+    ok, message = fresh.arm(RegraspGoal(1, THETA_D, PSI, gain=-3.0))
+    assert not ok and "gain" in message
+    assert fresh.arm(RegraspGoal(1, THETA_D, PSI, gain=math.nan))[0]  # NaN = default
+
+
+def test_abort_on_timeout():
+    ctl, plant = _armed(timeout=0.05)
+    phases = _drive(ctl, plant, 80)
+    assert phases[-1] == Phase.ABORTED and "timeout" in ctl.record.reason
+    assert phases.index(Phase.ABORTED) == 51  # 0.05 s of sim time, whatever the wall clock
+
+
+def test_abort_on_settle_timeout():
+    cfg = dataclasses.replace(CFG, settle_timeout_s=0.002, rest_velocity=1e-9)
+    ctl, plant = _armed(cfg)
+    run(ctl, plant, None, 5.0)
+    assert ctl.phase == Phase.ABORTED and "not at rest" in ctl.record.reason
+
+
+def test_cancel():
+    ctl, plant = _armed()
+    _drive(ctl, plant, 30)
+    assert ctl.cancel("operator")
+    cmd = ctl.update(plant.state)
+    assert cmd.phase == Phase.ABORTED and "cancelled: operator" in ctl.record.reason
+    assert cmd.normal_force > 10.0  # clamped
+    assert not ctl.cancel("again")
+    assert not RegraspController(BAR, CFG).cancel("idle")
+
+
+def test_abort_on_linear_slip():
+    ctl, plant = _armed()
+    _drive(ctl, plant, 30)
+    cmd = ctl.update(dataclasses.replace(plant.state, linear_slip=True))
+    assert cmd.phase == Phase.ABORTED and "linear slip" in ctl.record.reason
+
+
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        ({"step": 2}, "step"),  # a step skipped
+        ({"step": -2}, "step"),  # an older state (-1 is the answered one: a duplicate)
+        ({"t": 0.01}, "since the previous state"),  # stale by sim time
+        ({"episode": 1}, "episode changed"),  # the simulator was reset under us
+    ],
+)
+def test_abort_on_lost_state(change, words):
+    ctl, plant = _armed()
+    _drive(ctl, plant, 30)
+    state = plant.state
+    values = {k: (getattr(state, k) + v if k != "episode" else state.episode + v)
+              for k, v in change.items()}
+    cmd = ctl.update(dataclasses.replace(state, **values))
+    assert cmd.phase == Phase.ABORTED and "lost state" in ctl.record.reason
+    assert words in ctl.record.reason
+
+
+def test_abort_on_pitch_mismatch():
+    plant = ModelPlant(BAR)
+    plant.reset(THETA_O, PSI + 0.1, THETA_D)
+    ctl = RegraspController(BAR, CFG)
+    ctl.arm(RegraspGoal(plant.state.episode, THETA_D, PSI))
+    assert ctl.update(plant.state).phase == Phase.ABORTED
+    assert "pitch" in ctl.record.reason
+
+
+def test_abort_when_the_clamp_loses_the_bar():
+    ctl, plant = _armed()
+    cmd = ctl.update(plant.state)
+    while cmd.phase != Phase.CATCH:
+        plant.step(cmd.pivot_acceleration, cmd.normal_force)
+        cmd = ctl.update(plant.state)
+    away = dataclasses.replace(plant.state, step=plant.state.step + 1, t=plant.state.t + 0.001,
+                               theta=THETA_D + D(5), theta_dot=3.0, contact=1)
+    assert ctl.update(away).phase == Phase.ABORTED
+    assert "lost the bar" in ctl.record.reason
+
+
+def test_after_done_holds():
+    ctl, plant = _armed()
+    run(ctl, plant, None, 5.0)
+    assert ctl.phase == Phase.DONE
+    plant.step(0.0, 50.0)
+    cmd = ctl.update(plant.state)
+    assert cmd.phase == Phase.DONE and abs(cmd.pivot_acceleration) < 1e-9
+    assert 0.0 < cmd.normal_force < CFG.max_normal_force  # gravity only, with line 11's margin

@@ -1,0 +1,246 @@
+"""Unit tests of the controller library: impact direction, ellipse, energy law, grip, config."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swingup_controller import energy_law, grip
+from swingup_controller.config import ControllerConfig, load
+from swingup_controller.goal import distance_ahead, ellipse_distance_sq, in_ellipse
+from swingup_controller.impact import (
+    direction,
+    goal_direction,
+    impact_acceleration,
+    paper_direction,
+)
+from swingup_sim.bar import BarParams, drive_torque, energy, energy_rate, goal_energy, wrap_angle
+from swingup_sim.params import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+BAR = BarParams()
+D = math.radians
+angles = st.floats(-math.pi, math.pi, allow_nan=False)
+rates = st.floats(-30.0, 30.0, allow_nan=False)
+
+
+# -- direction function, eqs. (20)-(21) -------------------------------------------------------
+
+
+def test_paper_cases_direction():
+    """Case 1 (phi_o -150 -> 20 deg) turns negative: our g is -1 where the paper prints +1."""
+    phi_o, phi_d = wrap_angle(D(80 + 130)), wrap_angle(D(-110 + 130))
+    assert goal_direction(phi_o, phi_d) == -1.0
+    assert direction(phi_o, phi_d) == -1.0
+    assert paper_direction(phi_o) == 1.0
+    phi_o, phi_d = wrap_angle(D(-80 + 130)), wrap_angle(D(110 + 130))  # case 2: 50 -> -120
+    assert goal_direction(phi_o, phi_d) == 1.0
+    assert direction(phi_o, phi_d) == paper_direction(phi_o) == -1.0
+
+
+@pytest.mark.parametrize("phi_o_deg", [-170, -120, -95, -60, -10, 10, 60, 95, 120, 170])
+def test_direction_equals_paper_when_goal_is_positive(phi_o_deg):
+    """The paper's two cases of Fig. 3 (below / above the horizontal) are ours with s = +1."""
+    phi_o = D(phi_o_deg)
+    # turning positive: from phi_o < 0 toward the upright (not past it), from phi_o > 0 down
+    phi_d = phi_o / 2.0 if phi_o < 0.0 else wrap_angle(phi_o + D(30))
+    assert goal_direction(phi_o, phi_d) == 1.0
+    assert direction(phi_o, phi_d) == paper_direction(phi_o)
+
+
+@given(angles, angles)
+def test_kick_accelerates_the_bar_toward_the_goal(phi_o, phi_d):
+    """Eq. (3): the kick's own torque -m a l cos phi_o has the sign of the goal direction."""
+    s = goal_direction(phi_o, phi_d)
+    if s == 0.0 or abs(math.cos(phi_o)) < 1e-6:
+        return
+    a = impact_acceleration(5.0, phi_o, phi_d)
+    kick_torque = drive_torque(BAR, phi_o, a) - drive_torque(BAR, phi_o, 0.0)
+    assert math.copysign(1.0, kick_torque) == s
+    assert abs(a) == 5.0
+
+
+def test_goal_direction_goes_through_the_bottom():
+    assert goal_direction(D(-30), D(30)) == -1.0  # -30 -> -180 = 180 -> 30, not over the top
+    assert goal_direction(D(30), D(-30)) == 1.0
+    assert goal_direction(D(170), D(-170)) == 1.0  # 20 deg through the bottom
+    assert goal_direction(D(40), D(40)) == 0.0
+
+
+# -- goal ellipse, eq. (22) ---------------------------------------------------------------------
+
+
+def test_ellipse_wraps_and_weights():
+    assert ellipse_distance_sq(D(-179), 0.0, D(179), 0.02) == pytest.approx(D(2) ** 2)
+    assert in_ellipse(D(20.2), 0.0, D(20), 0.02, 0.005)
+    assert not in_ellipse(D(20.3), 0.0, D(20), 0.02, 0.005)
+    assert in_ellipse(D(20), 0.24, D(20), 0.02, 0.005)  # |phi_dot| <= epsilon / w = 0.25
+    assert not in_ellipse(D(20), 0.26, D(20), 0.02, 0.005)
+    assert in_ellipse(D(20) + 0.003, 0.19, D(20), 0.02, 0.005)  # 0.003^2 + 0.0038^2 < 0.005^2
+    assert not in_ellipse(D(20) + 0.004, 0.19, D(20), 0.02, 0.005)
+
+
+def test_distance_ahead():
+    assert distance_ahead(D(170), 1.0, D(-170)) == pytest.approx(D(20))
+    assert distance_ahead(D(170), -1.0, D(-170)) == math.inf  # moving away
+    assert distance_ahead(D(-100), -2.0, D(100)) == pytest.approx(D(160))
+
+
+# -- energy law, eqs. (14), (18), (19) ----------------------------------------------------------
+
+
+@given(angles, rates, angles)
+def test_bare_law_is_eq_18(phi, phi_dot, phi_d):
+    e_d = goal_energy(BAR, phi_d)
+    expected = 80.0 * (energy(BAR, phi, phi_dot) - e_d) * phi_dot * math.cos(phi)
+    assert energy_law.paper_law(BAR, 80.0, phi, phi_dot, e_d) == pytest.approx(expected)
+
+
+@given(angles, rates, st.floats(0.0, 50.0))
+def test_compensation_cancels_the_predicted_friction_power(phi, phi_dot, force):
+    """-m a_c l phi_dot cos phi = -2 tau phi_dot where |cos phi| >= cos_min (eq. 14)."""
+    if abs(math.cos(phi)) < 0.2:
+        return
+    a_c = energy_law.friction_compensation(BAR, force, phi, phi_dot, 0.2)
+    power = energy_rate(BAR, phi, phi_dot, a_c, 0.0)
+    assert power == pytest.approx(-energy_law.friction_power(BAR, force, phi_dot), abs=1e-12)
+
+
+@given(angles, rates, st.floats(0.0, 100.0))
+def test_compensation_is_bounded_where_cos_vanishes(phi, phi_dot, force):
+    a_c = energy_law.friction_compensation(BAR, force, phi, phi_dot, 0.2)
+    bound = 2.0 * BAR.nu * force / (BAR.mass * BAR.com_offset * 0.2)
+    assert abs(a_c) <= bound * (1.0 + 1e-12)
+    assert energy_rate(BAR, phi, phi_dot, a_c, 0.0) >= -1e-12  # it only ever adds energy
+
+
+@settings(max_examples=300)
+@given(angles, rates, angles, st.floats(0.0, 50.0), st.booleans(), st.booleans())
+def test_dv_dt_never_positive(phi, phi_dot, phi_d, force, compensate, friction):
+    """Eq. (19), continuous time: dV/dt = (E - E_d) dE/dt <= 0 for the bare law without
+    friction, and for the one-sided compensated law with friction absent, or as predicted
+    where the compensation is not saturated (|cos phi| >= cos_min, |a| below the limit)."""
+    if compensate is False and friction is True:
+        return  # the bare law with friction: that is what the compensation is for
+    e_d = goal_energy(BAR, phi_d)
+    a = energy_law.swing_acceleration(BAR, 80.0, phi, phi_dot, e_d, force, compensate, 0.2, 40.0)
+    if friction and (abs(math.cos(phi)) < 0.2 or abs(a) >= 40.0):
+        return  # saturated: friction can win there (the bias and the bleed make up for it)
+    tau = grip.kinetic_friction(BAR, force, phi_dot) if friction else 0.0
+    v_dot = (energy(BAR, phi, phi_dot) - e_d) * energy_rate(BAR, phi, phi_dot, a, tau)
+    assert v_dot <= 1e-12
+
+
+def test_compensation_is_one_sided():
+    phi, phi_dot = D(-150), -5.0
+    e = energy(BAR, phi, phi_dot)
+    above = energy_law.swing_acceleration(BAR, 80.0, phi, phi_dot, e - 0.01, 10.0, True, 0.2, 1e3)
+    bare = energy_law.paper_law(BAR, 80.0, phi, phi_dot, e - 0.01)
+    assert above == pytest.approx(bare)
+    below = energy_law.swing_acceleration(BAR, 80.0, phi, phi_dot, e + 0.01, 10.0, True, 0.2, 1e3)
+    assert below != pytest.approx(energy_law.paper_law(BAR, 80.0, phi, phi_dot, e + 0.01))
+
+
+def test_acceleration_limit():
+    a = energy_law.swing_acceleration(BAR, 80.0, D(180), 20.0, 0.3, 0.0, False, 0.2, 40.0)
+    assert abs(a) == 40.0
+
+
+def test_bleed_removes_the_excess_over_the_remaining_angle():
+    force = energy_law.bleed_force(1e-3, 0.1, BAR.nu)
+    assert 2.0 * BAR.nu * force * 0.1 == pytest.approx(1e-3)  # friction work = excess
+    assert energy_law.bleed_force(-1e-3, 0.1, BAR.nu) == 0.0
+    assert energy_law.target_energy(0.2, 0.01, 0.05, 0.1) == pytest.approx(0.205)
+    assert energy_law.target_energy(0.2, 0.01, math.inf, 0.1) == pytest.approx(0.21)
+
+
+# -- grip, eq. (11) and Algorithm 1 lines 11-12 -------------------------------------------------
+
+
+@given(angles, st.floats(-3.0, 3.0))
+def test_clamp_force_exceeds_line_11(phi, velocity):
+    decel = grip.brake_limit(BAR, phi, velocity, 20.0, 1.2, 100.0)
+    assert 0.0 <= decel <= 20.0
+    a_brake = -math.copysign(decel, velocity) if velocity else 0.0
+    force = grip.clamp_force(BAR, phi, (0.0, a_brake), 1.2, True, 100.0)
+    assert force <= 100.0 + 1e-9
+    if decel > 0.0 or abs(BAR.mgl * math.sin(phi)) * 1.2 / BAR.gamma <= 100.0:
+        for a in (0.0, a_brake):
+            assert force * BAR.gamma >= abs(drive_torque(BAR, phi, a)) * (1.0 - 1e-9)
+
+
+def test_brake_uses_the_unloading_direction():
+    """Braking against gravity unloads the grip: about twice the symmetric deceleration."""
+    phi = D(20)
+    toward = grip.brake_limit(BAR, phi, -2.0, 1e3, 1.2, 100.0)  # a > 0 against gravity
+    away = grip.brake_limit(BAR, phi, 2.0, 1e3, 1.2, 100.0)
+    assert toward > 1.5 * away
+
+
+def test_brake_is_dead_beat_within_the_limit():
+    assert grip.brake_acceleration(0.005, 20.0, 0.001) == pytest.approx(-5.0)
+    assert grip.brake_acceleration(-2.0, 20.0, 0.001) == 20.0
+    assert grip.brake_acceleration(0.0, 20.0, 0.001) == 0.0
+
+
+def test_swing_force_is_eq_11_fixed_point():
+    phi, phi_dot, a = D(-150), -8.0, 30.0
+    force = grip.swing_force(BAR, phi, phi_dot, a, True, 1.0, 0.0, 100.0)
+    again = grip.swing_force(BAR, phi, phi_dot, a, True, 1.0, force, 100.0)
+    assert force == pytest.approx(again, rel=1e-3)
+    assert force > BAR.mass * a / BAR.mu * 0.5
+
+
+# -- config -----------------------------------------------------------------------------------
+
+
+def test_config_file_matches_defaults():
+    cfg = load([ROOT / "config" / "bar.yaml", ROOT / "config" / "controller.yaml"])
+    for f in dataclasses.fields(ControllerConfig):
+        value, default = getattr(cfg, f.name), getattr(ControllerConfig(), f.name)
+        if isinstance(default, float):
+            assert value == pytest.approx(default, rel=1e-6), f.name
+        else:
+            assert value == default, f.name
+
+
+def test_every_field_has_a_doc_with_unit():
+    for f in dataclasses.fields(ControllerConfig):
+        text = f.metadata.get("doc", "")
+        if isinstance(f.default, str):
+            assert "'" in text, f.name  # a choice: the doc lists the values
+            continue
+        assert "," in text and text.rsplit(",", 1)[1].strip(), f.name
+
+
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        ({"law": "bare"}, "law must be one of"),
+        ({"slip_model": "none"}, "slip_model"),
+        ({"gain": -1.0}, "gain"),
+        ({"clamp_margin": 1.0}, "clamp_margin"),
+        ({"compensation_cos_min": 1.5}, "compensation_cos_min"),
+        ({"lambda_rad": 4.0}, "lambda_rad"),
+        ({"pitch_rollouts": 0}, "pitch_rollouts"),
+        ({"energy_bias": -0.1}, "energy_bias"),
+    ],
+)
+def test_config_refuses_bad_values(change, words):
+    with pytest.raises(ValueError, match=words):
+        ControllerConfig(**change)
+
+
+def test_config_file_refuses_unknown_and_mistyped(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    controller:\n      gian: 80.0\n")
+    with pytest.raises(ConfigError, match="unknown parameter"):
+        load([path])
+    path.write_text("/**:\n  ros__parameters:\n    controller:\n      gain: fast\n")
+    with pytest.raises(ConfigError, match="gain must be a number"):
+        load([path])
