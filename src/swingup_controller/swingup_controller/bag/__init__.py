@@ -1,0 +1,33 @@
+"""Bag layer: rosbag2-compatible MCAP recording, inspection and recovery.
+
+- :mod:`.writer`: :class:`~.writer.Rosbag2McapWriter` and helpers (pure library, no rclpy).
+- :mod:`.recorder_node`: the ``bag_recorder`` node (rclpy).
+- :mod:`.cli`: ``scripts/bag info|plot|export|recover``.
+
+Only the writer's names are re-exported here so that importing the package never pulls in
+rclpy or matplotlib.
+"""
+
+from .writer import (
+    BagError,
+    MessageDefinitionNotFoundError,
+    Rosbag2McapWriter,
+    TopicInfo,
+    message_definition,
+    qos_profile,
+    recover_bag,
+    scan_mcap,
+    type_hash_from_share,
+)
+
+__all__ = [
+    "BagError",
+    "MessageDefinitionNotFoundError",
+    "Rosbag2McapWriter",
+    "TopicInfo",
+    "message_definition",
+    "qos_profile",
+    "recover_bag",
+    "scan_mcap",
+    "type_hash_from_share",
+]
