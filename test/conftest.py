@@ -141,3 +141,10 @@ def client_node():
     yield node
     node.destroy_node()
     rclpy.shutdown()
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Tests that SIGKILL a node run last: a killed node's DDS participant lingers in
+    discovery until its lease expires, and its ghost endpoints (a service server that
+    never answers) would disturb the graphs of the tests after it."""
+    items.sort(key=lambda item: item.get_closest_marker("kills") is not None)

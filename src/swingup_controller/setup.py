@@ -10,8 +10,9 @@ HERE = Path(__file__).resolve().parent
 # The parameter files live at the repository root (config/); install the controller's.
 # setuptools wants data_files relative, and resolves them against the working directory,
 # which colcon's --symlink-install sets to its build directory: relative to the cwd.
-CONFIG = [os.path.relpath(p, os.getcwd())
-          for p in [HERE.parent.parent / "config" / "controller.yaml"] if p.is_file()]
+CONFIG = [os.path.relpath(HERE.parent.parent / "config" / name, os.getcwd())
+          for name in ("controller.yaml", "supervisor.yaml", "recorder.yaml")
+          if (HERE.parent.parent / "config" / name).is_file()]
 
 setup(
     name=PACKAGE,
@@ -21,6 +22,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", CONFIG),
+        (f"share/{PACKAGE}/launch", ["launch/swingup.launch.py"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

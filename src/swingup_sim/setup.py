@@ -13,7 +13,7 @@ Both were checked with colcon 0.21 (``colcon build --packages-select swingup_sim
 from setuptools import find_packages, setup
 
 PACKAGE = "swingup_sim"
-CONFIG = ["../../config/bar.yaml", "../../config/sim.yaml"]
+CONFIG = ["../../config/bar.yaml", "../../config/sim.yaml", "../../config/imperfections.yaml"]
 
 setup(
     name=PACKAGE,

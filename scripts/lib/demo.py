@@ -1,0 +1,130 @@
+"""``scripts/demo``: the main job. Start the graph, regrasp once through the supervisor, stop.
+
+With no arguments it runs the paper's first case: 80 deg -> -110 deg at pitch 130 deg,
+Gamma = 80, delta = 5 (config/controller.yaml), friction on. It starts the simulator, the
+controller, the supervisor and the bag recorder as processes, requests the regrasp over
+``/swingup/regrasp``, prints the result, and stops every node (SIGINT first, so the bag is
+finalised). Ctrl-C or SIGTERM at any moment does the same. Exit code 0 only on success.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import rclpy
+from graph import Graph
+
+from swingup_controller.regrasp_client import as_dict, build_request, call, describe
+
+PAPER_CASE = (80.0, -110.0, 130.0)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="demo", description=__doc__.split("\n")[0])
+    p.add_argument("--from", dest="theta_from", type=float, metavar="DEG",
+                   help=f"initial bar angle, deg (default {PAPER_CASE[0]:g})")
+    p.add_argument("--to", dest="theta_to", type=float, metavar="DEG",
+                   help=f"goal bar angle, deg (default {PAPER_CASE[1]:g})")
+    p.add_argument("--pitch", type=float, metavar="DEG",
+                   help="gripper pitch, deg (default: the paper's 130 for the paper's case, "
+                        "else chosen automatically)")
+    p.add_argument("--bag", type=Path, metavar="DIR",
+                   help="episode bag directory (default: bags/<episode name>)")
+    p.add_argument("--no-bag", action="store_true", help="do not record")
+    p.add_argument("--friction", choices=("on", "off"), default="on",
+                   help="torsional friction at the pivot (default on, the paper's model)")
+    p.add_argument("--json", action="store_true",
+                   help="last line: one JSON object with the result")
+    return p
+
+
+def resolve_case(args: argparse.Namespace) -> tuple[float, float, float | None]:
+    theta_from = PAPER_CASE[0] if args.theta_from is None else args.theta_from
+    theta_to = PAPER_CASE[1] if args.theta_to is None else args.theta_to
+    pitch = args.pitch
+    if pitch is None and args.theta_from is None and args.theta_to is None:
+        pitch = PAPER_CASE[2]
+    return theta_from, theta_to, pitch
+
+
+def _raise_interrupt(_sig: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def start_graph(graph: Graph, args: argparse.Namespace) -> None:
+    friction = "true" if args.friction == "on" else "false"
+    graph.start("simulator", params=[f"sim.friction_enabled:={friction}"])
+    # Without friction the paper's bare law: the compensation and the bleed need friction.
+    graph.start("controller", params=[] if args.friction == "on" else ["controller.law:=paper"])
+    if not args.no_bag:
+        graph.start("bag_recorder")
+    sup_params = [f"record_episodes:={'false' if args.no_bag else 'true'}"]
+    if args.bag is not None:
+        sup_params.append(f"first_bag_path:={args.bag.resolve()}")
+    graph.start("supervisor", params=sup_params)
+
+
+def run(args: argparse.Namespace) -> int:
+    theta_from, theta_to, pitch = resolve_case(args)
+    logs = Path(tempfile.mkdtemp(prefix="swingup-demo-"))
+    pitch_text = "automatic" if pitch is None else f"{pitch:g} deg"
+    print(f"demo: regrasp {theta_from:g} deg -> {theta_to:g} deg, pitch {pitch_text}, "
+          f"friction {args.friction}; node logs in {logs}", flush=True)
+    graph = Graph(log_dir=logs)
+    result = None
+    try:
+        start_graph(graph, args)
+        print("demo: nodes started; waiting for the supervisor", flush=True)
+        rclpy.init()
+        node = rclpy.create_node("demo_client")
+        t0 = time.monotonic()
+        response = call(node, build_request(theta_from, theta_to, pitch))
+        node.destroy_node()
+        if isinstance(response, str):
+            print(f"demo: {response}", file=sys.stderr)
+            _show_dead(graph)
+        else:
+            result = as_dict(response)
+            print(describe(result))
+            print(f"demo: the regrasp took {time.monotonic() - t0:.1f} s of wall time",
+                  flush=True)
+    except KeyboardInterrupt:
+        print("\ndemo: interrupted; stopping the nodes", file=sys.stderr, flush=True)
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # one clean stop, not two
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        rclpy.try_shutdown()
+        codes = graph.stop()
+        bad = {k: v for k, v in codes.items() if v not in (0, -2, 130)}
+        print("demo: nodes stopped" + (f" (exit codes {bad})" if bad else ""), flush=True)
+    if args.json:
+        print(json.dumps(result if result is not None else {
+            "success": False, "message": "no result (interrupted or no supervisor)",
+            "theta_final_deg": None, "theta_dot_final": None, "catch_time_s": None,
+            "pitch_deg": pitch, "bag": None}))
+    return 0 if result is not None and result["success"] else 1
+
+
+def _show_dead(graph: Graph) -> None:
+    for process in graph.processes:
+        if not process.alive() and process.log_path is not None:
+            tail = process.log_path.read_text().splitlines()[-5:]
+            print(f"demo: {process.name} exited ({process.proc.returncode}):\n  " +
+                  "\n  ".join(tail), file=sys.stderr)
+
+
+def main() -> int:
+    args = parser().parse_args()
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    return run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+

@@ -1,0 +1,32 @@
+"""The whole graph on a full ROS 2 Jazzy install: ``ros2 launch swingup_controller
+swingup.launch.py``. (Machines without launch use ``scripts/demo``, which starts the same
+four nodes with the same parameter files; see scripts/lib/graph.py.)"""
+
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def generate_launch_description() -> LaunchDescription:
+    sim_cfg = Path(get_package_share_directory("swingup_sim")) / "config"
+    ctrl_cfg = Path(get_package_share_directory("swingup_controller")) / "config"
+    bar = str(sim_cfg / "bar.yaml")
+    friction = LaunchConfiguration("friction")
+    return LaunchDescription([
+        DeclareLaunchArgument("friction", default_value="true",
+                              description="torsional friction at the pivot"),
+        Node(package="swingup_sim", executable="simulator",
+             parameters=[bar, str(sim_cfg / "sim.yaml"), str(sim_cfg / "imperfections.yaml"),
+                         {"sim.friction_enabled": friction}]),
+        Node(package="swingup_controller", executable="controller",
+             parameters=[bar, str(ctrl_cfg / "controller.yaml")]),
+        Node(package="swingup_controller", executable="bag_recorder",
+             parameters=[str(ctrl_cfg / "recorder.yaml")]),
+        Node(package="swingup_controller", executable="supervisor",
+             parameters=[bar, str(sim_cfg / "sim.yaml"), str(ctrl_cfg / "controller.yaml"),
+                         str(ctrl_cfg / "supervisor.yaml")]),
+    ])

@@ -1,0 +1,136 @@
+"""``regrasp``: ask a running graph's supervisor for one regrasp and print the result.
+
+    scripts/regrasp --from 80 --to -110 --pitch 130 [--json]
+
+Degrees at this edge, radians on the wire. Exit code 0 only when the regrasp succeeded,
+1 when it was refused or failed, 2 for bad arguments or no supervisor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from typing import Any
+
+import rclpy
+from rclpy.node import Node
+
+from swingup_interfaces.srv import Regrasp
+
+SERVICE = "/swingup/regrasp"
+
+
+def build_request(theta_from_deg: float, theta_to_deg: float, pitch_deg: float | None,
+                  gain: float = 0.0, impact: float = 0.0, tolerance: float = 0.0,
+                  timeout: float = 0.0) -> Regrasp.Request:
+    """A service request from user-edge degrees; ``pitch_deg=None`` = choose automatically."""
+    return Regrasp.Request(
+        theta_initial=math.radians(theta_from_deg), theta_goal=math.radians(theta_to_deg),
+        pitch=math.nan if pitch_deg is None else math.radians(pitch_deg),
+        gain=gain, impact=impact, tolerance=tolerance, timeout=timeout)
+
+
+def call(node: Node, request: Regrasp.Request, wait_service_s: float = 30.0,
+         wait_result_s: float = 300.0) -> Regrasp.Response | str:
+    """Call the supervisor, spinning ``node``; returns the response or why there was none."""
+    client = node.create_client(Regrasp, SERVICE)
+    try:
+        if not client.wait_for_service(timeout_sec=wait_service_s):
+            return f"no supervisor: {SERVICE} did not appear within {wait_service_s:g} s"
+        future = client.call_async(request)
+        deadline = time.monotonic() + wait_result_s
+        while not future.done() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        if not future.done():
+            client.remove_pending_request(future)
+            return f"the supervisor did not answer within {wait_result_s:g} s"
+        return future.result()
+    finally:
+        node.destroy_client(client)
+
+
+def as_dict(response: Regrasp.Response) -> dict[str, Any]:
+    """The result at the user edge: degrees, and the keys ``scripts/demo --json`` promises."""
+
+    def finite(value: float) -> float | None:
+        return value if math.isfinite(value) else None
+
+    def deg(value: float) -> float | None:
+        return finite(math.degrees(value))
+
+    return {
+        "success": bool(response.success),
+        "message": response.message,
+        "theta_final_deg": deg(response.theta_final),
+        "theta_dot_final": finite(response.theta_dot_final),
+        "catch_time_s": finite(response.catch_time),
+        "pitch_deg": deg(response.pitch_used),
+        "bag": response.bag_path or None,
+        "final_phase": response.final_phase,
+        "energy_error_final_J": finite(response.energy_error_final),
+        "peak_pivot_acceleration": finite(response.peak_pivot_acceleration),
+        "linear_slip_count": int(response.linear_slip_count),
+    }
+
+
+def describe(result: dict[str, Any]) -> str:
+    """Human-readable lines for a result dict."""
+    verdict = "success" if result["success"] else f"FAILED ({result['final_phase']})"
+    lines = [f"regrasp: {verdict}: {result['message']}"]
+
+    def show(label: str, key: str, fmt: str) -> None:
+        if result.get(key) is not None:
+            lines.append(f"  {label:<26}{format(result[key], fmt)}")
+
+    show("final theta [deg]", "theta_final_deg", ".3f")
+    show("final theta_dot [rad/s]", "theta_dot_final", ".4f")
+    show("catch time [s]", "catch_time_s", ".3f")
+    show("pitch [deg]", "pitch_deg", ".1f")
+    show("peak pivot accel [m/s^2]", "peak_pivot_acceleration", ".1f")
+    show("E - E_d at catch [J]", "energy_error_final_J", ".5f")
+    if result.get("bag"):
+        lines.append(f"  {'bag':<26}{result['bag']}")
+    return "\n".join(lines)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="regrasp", description=__doc__.split("\n")[0])
+    p.add_argument("--from", dest="theta_from", type=float, required=True, metavar="DEG",
+                   help="initial bar angle relative to the gripper, deg")
+    p.add_argument("--to", dest="theta_to", type=float, required=True, metavar="DEG",
+                   help="goal bar angle relative to the gripper, deg")
+    p.add_argument("--pitch", type=float, default=None, metavar="DEG",
+                   help="gripper pitch, deg (default: chosen automatically)")
+    p.add_argument("--timeout", type=float, default=0.0, metavar="S",
+                   help="sim-time limit of the regrasp, s (default: configured)")
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    rclpy.init()
+    node = rclpy.create_node("regrasp_client")
+    try:
+        response = call(node, build_request(args.theta_from, args.theta_to, args.pitch,
+                                            timeout=args.timeout))
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if isinstance(response, str):
+        print(f"regrasp: {response}", file=sys.stderr)
+        return 2
+    result = as_dict(response)
+    print(describe(result))
+    if args.json:
+        print(json.dumps(result))
+    return 0 if result["success"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

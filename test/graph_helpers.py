@@ -1,0 +1,33 @@
+"""Shared pieces of the graph tests: start the nodes, ask for regrasps."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from conftest import ros_env
+from graph import Graph  # scripts/lib, on sys.path via conftest
+
+from swingup_controller.regrasp_client import as_dict, build_request, call
+
+
+def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
+                env: dict | None = None) -> Graph:
+    """The graph without the recorder. One graph per domain at a time: two would talk."""
+    graph = Graph(log_dir=log_dir, env=env or ros_env())
+    try:
+        graph.start("simulator", params=[f"sim.friction_enabled:={str(friction).lower()}"])
+        # Without friction the paper's bare law: the compensation and the bleed need it.
+        graph.start("controller", params=[] if friction else ["controller.law:=paper"])
+        graph.start("supervisor", params=[f"record_episodes:={str(record).lower()}"])
+    except BaseException:
+        graph.stop()  # never leave half a graph running in the test domain
+        raise
+    return graph
+
+
+def regrasp(node, theta_from: float, theta_to: float, pitch: float | None, **kw) -> dict:
+    response = call(node, build_request(theta_from, theta_to, pitch, **kw))
+    assert not isinstance(response, str), response
+    return as_dict(response)
+
+

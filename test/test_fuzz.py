@@ -1,0 +1,127 @@
+"""Bad input never crashes anything (issue 6): fuzzed requests and parameter files.
+
+Property-based (hypothesis) on the pure layers, where thousands of cases are cheap, and a
+sample of the same over DDS against the real nodes, which must all still be alive after.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, ros_env
+from graph import command
+from graph_helpers import regrasp, start_graph
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from swingup_controller.config import ControllerConfig
+from swingup_controller.request import RegraspPlan, RequestError, plan
+from swingup_sim.bar import BarParams
+from swingup_sim.params import ConfigError, build
+from swingup_sim.simulator import SimConfig
+
+BAR = BarParams()
+CFG = ControllerConfig()
+#: Floats people (and programs) send: specials, huge, negative, near the limits.
+WILD = st.one_of(
+    st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, 1e300, -1e300, 1e-300,
+                     math.pi, -math.pi, 2 * math.pi, 400.0, -7.0]),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(-10.0, 10.0),
+)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(theta_o=WILD, theta_d=WILD, gain=WILD, impact=WILD, tolerance=WILD, timeout=WILD)
+def test_requests_are_planned_or_refused_with_a_reason(theta_o, theta_d, gain, impact,
+                                                       tolerance, timeout) -> None:
+    # A fixed, infeasible pitch keeps each case fast (no model rollout); the rest is wild.
+    try:
+        result = plan(theta_o, theta_d, 0.0, gain, impact, tolerance, timeout, BAR, CFG)
+    except RequestError as exc:
+        assert str(exc), "a refusal must say why"
+        return
+    assert isinstance(result, RegraspPlan)
+    for value in (result.theta_initial, result.theta_goal, result.gain, result.timeout):
+        assert math.isfinite(value)
+
+
+@settings(max_examples=200, deadline=None)
+@given(pitch=WILD)
+def test_any_pitch_is_checked_or_refused(pitch) -> None:
+    try:
+        plan(math.radians(80.0), math.radians(-110.0), pitch, 0.0, 0.0, 0.0, 0.0, BAR,
+             CFG.__class__(pitch_rollouts=1))
+    except RequestError as exc:
+        assert str(exc)
+
+
+VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**9, 10**9),
+                   st.floats(allow_nan=True), st.text(max_size=8), st.lists(st.integers()))
+
+
+@settings(max_examples=400, deadline=None)
+@given(group=st.sampled_from([(BarParams, "bar."), (SimConfig, "sim."),
+                              (ControllerConfig, "controller.")]),
+       key=st.data(), value=VALUES)
+def test_parameter_values_are_validated_with_a_message(group, key, value) -> None:
+    cls, prefix = group
+    names = [f.name for f in cls.__dataclass_fields__.values()]
+    name = key.draw(st.sampled_from([*names, "no_such_parameter"]))
+    try:
+        build(cls, {prefix + name: value}, prefix, strict=True)
+    except ConfigError as exc:
+        assert str(exc)
+
+
+NODES_AND_FILES = ["simulator", "controller", "supervisor"]
+BAD_FILES = {
+    "missing": None,
+    "not yaml": "{{{: [",
+    "wrong type": "/**:\n  ros__parameters:\n    bar:\n      mass: heavy\n",
+    "out of range": "/**:\n  ros__parameters:\n    bar:\n      mass: -1.0\n",
+    "zero step": "/**:\n  ros__parameters:\n    sim:\n      physics_dt: 0.0\n",
+    "bad choice": "/**:\n  ros__parameters:\n    controller:\n      law: bare\n",
+}
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("node", NODES_AND_FILES)
+@pytest.mark.parametrize("case", list(BAD_FILES))
+def test_bad_parameter_files_stop_a_node_with_one_line(node, case, tmp_path: Path) -> None:
+    if (case, node) in (("zero step", "controller"), ("bad choice", "simulator")):
+        pytest.skip(f"{node} does not read that group")
+    path = tmp_path / "bad.yaml"
+    if BAD_FILES[case] is not None:
+        path.write_text(BAD_FILES[case])
+    args = [*command(node), "--params-file", str(path)]
+    done = subprocess.run(args, cwd=ROOT, env=ros_env(), capture_output=True, text=True,
+                          timeout=60)
+    out = done.stdout + done.stderr
+    assert done.returncode == 2, out
+    assert "Traceback" not in out, out
+    last = [line for line in done.stderr.splitlines() if line.strip()][-1]
+    assert last.startswith(f"{node}:"), last
+
+
+@pytest.mark.ros
+def test_the_live_graph_survives_a_stream_of_bad_requests(client_node, tmp_path) -> None:
+    graph = start_graph(tmp_path)
+    try:
+        bad = [(math.nan, 0.0, None), (1e300, -110.0, 130.0), (80.0, -110.0, math.inf),
+               (80.0, 720.0, None), (-7.0, 7.0, 130.0), (80.0, 80.0, None),
+               (80.0, -110.0, -50.0), (0.0, 0.0, 0.0)]
+        for theta_from, theta_to, pitch in bad:
+            result = regrasp(client_node, theta_from, theta_to, pitch)
+            assert not result["success"] and result["message"], result
+        timeouts = regrasp(client_node, 80.0, -110.0, 130.0, timeout=-1.0)
+        assert not timeouts["success"] and "timeout" in timeouts["message"]
+        assert all(p.alive() for p in graph.processes), "a node died"
+        good = regrasp(client_node, 80.0, -110.0, 130.0)
+        assert good["success"], good["message"]
+    finally:
+        graph.stop()
+
