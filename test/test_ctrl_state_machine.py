@@ -95,8 +95,10 @@ def test_duplicate_step_same_command_no_advance():
 def test_arm_refused_while_busy_and_for_bad_goals():
     ctl, plant = _armed()
     _drive(ctl, plant, 5)
-    ok, message = ctl.arm(RegraspGoal(plant.state.episode, THETA_D, PSI))
+    ok, message = ctl.arm(RegraspGoal(plant.state.episode, THETA_D + 0.1, PSI))
     assert not ok and "busy" in message
+    # The same arming again (its answer was lost) is accepted as what it already is.
+    assert ctl.arm(ctl.goal)[0] and ctl.active
     fresh = RegraspController(BAR, CFG)
     assert not fresh.arm(RegraspGoal(1, math.nan, PSI))[0]
     ok, message = fresh.arm(RegraspGoal(1, THETA_D, PSI, gain=-3.0))

@@ -64,13 +64,15 @@ def profile(k: int) -> tuple[float, float]:
 def canonical(msg: ObjectState) -> tuple:
     """Every field of the message, floats bit-exact (``float.hex``, NaN included).
 
-    Not the CDR bytes: the serialiser leaves its alignment padding uninitialised.
+    Not the CDR bytes: the serialiser leaves its alignment padding uninitialised. The
+    episode number is left out: it is derived from the wall clock at start-up, so that it
+    never repeats across simulator restarts.
     """
     values: list = [("stamp", (msg.header.stamp.sec, msg.header.stamp.nanosec)),
                     ("frame_id", msg.header.frame_id)]
     for name in msg.get_fields_and_field_types():
         value = getattr(msg, name)
-        if name != "header":
+        if name not in ("header", "episode"):
             values.append((name, value.hex() if isinstance(value, float) else value))
     return tuple(values)
 

@@ -147,6 +147,9 @@ class RegraspController:
 
     def arm(self, goal: RegraspGoal) -> tuple[bool, str]:
         """Lines 2-4: accept a goal; the impact starts with the first state of its episode."""
+        if self.active and goal == self._goal:
+            # A repeated request (its answer was lost in discovery): the same arming.
+            return True, f"already armed for episode {goal.episode}"
         if self.active:
             return False, f"busy: a regrasp is in phase {self.phase.name}"
         values = (goal.theta_goal, goal.pitch)

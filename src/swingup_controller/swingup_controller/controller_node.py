@@ -12,13 +12,15 @@ Parameters: ``swingup_controller.config.ControllerConfig`` (config/controller.ya
 the bar, ``bar.*`` (config/bar.yaml), declared with their descriptions. A bad value ends
 the node with a one-line error and a non-zero exit. Parameters changed at run time are
 validated, and take effect at the next arm. All QoS: reliable, depth 10. The state callback
-is the 1 kHz loop: no logging in it except on a phase change.
+is the 1 kHz loop: no logging in it except on a phase change; the node spins on rclpy's
+EventsExecutor (:func:`spin`), several times cheaper per message than ``rclpy.spin``.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
 from typing import Any
 
@@ -29,10 +31,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
+from swingup_controller.algorithm import Phase, RegraspGoal
 from swingup_controller.config import ControllerConfig
+from swingup_controller.estimator import make_controller
 from swingup_interfaces.msg import GripperCommand, ObjectState
 from swingup_interfaces.srv import ArmController
+from swingup_sim import ros_params
 from swingup_sim.bar import BarParams
 from swingup_sim.params import ConfigError
 from swingup_sim.ros_params import declare, guard, read
@@ -77,10 +81,11 @@ class ControllerNode(Node):
         self.cfg = declare(self, ControllerConfig, "controller.")
         self._refuse_unknown()
         guard(self, {"bar.": BarParams, "controller.": ControllerConfig})
-        self.controller = RegraspController(self.bar, self.cfg)
+        self.controller = make_controller(self.bar, self.cfg)  # the EKF if estimator: ekf
         self._phase = self.controller.phase
         self._last_msg: ObjectState | None = None
         self._pub = self.create_publisher(GripperCommand, "/swingup/command", QOS)
+        self._out = GripperCommand()
         # Phase changes with their reason (why a regrasp aborted), for the supervisor and
         # the bag; transient-local so a late subscriber still gets the last one.
         self._pub_phase = self.create_publisher(String, "/swingup/controller/phase", QoSProfile(
@@ -110,7 +115,7 @@ class ControllerNode(Node):
     def _on_state(self, msg: ObjectState) -> None:
         self._last_msg = msg
         cmd = self.controller.update(_State(msg))
-        out = GripperCommand()
+        out = self._out  # reused: publish serialises it before returning
         out.header = msg.header
         out.step = msg.step
         out.episode = msg.episode
@@ -126,7 +131,8 @@ class ControllerNode(Node):
         rec = self.controller.record
         self._pub_phase.publish(String(data=json.dumps({
             "episode": msg.episode, "step": msg.step, "phase": self._phase.name,
-            "reason": rec.reason, "catch_time": _finite(rec.catch_time)})))
+            "reason": rec.reason, "catch_time": _finite(rec.catch_time),
+            "peak_pivot_acceleration": rec.peak_pivot_acceleration})))
         text = f"episode {msg.episode} step {msg.step}: {self._phase.name}"
         if self._phase == Phase.ABORTED:
             text += f" ({rec.reason})"
@@ -142,7 +148,7 @@ class ControllerNode(Node):
             # Parameters changed since the last regrasp take effect now.
             self.bar = read(self, BarParams, "bar.")
             self.cfg = read(self, ControllerConfig, "controller.")
-            self.controller = RegraspController(self.bar, self.cfg)
+            self.controller = make_controller(self.bar, self.cfg)
         goal = RegraspGoal(
             episode=request.episode, theta_goal=request.theta_goal, pitch=request.pitch,
             gain=request.gain, impact=request.impact, tolerance=request.tolerance,
@@ -165,7 +171,7 @@ class ControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
+    ros_params.init_or_exit("controller", args)
     try:
         node = ControllerNode()
     except ConfigError as exc:
@@ -173,12 +179,38 @@ def main(args: list[str] | None = None) -> None:
         rclpy.try_shutdown()
         sys.exit(2)
     try:
-        rclpy.spin(node)
+        spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def spin(node: Node) -> None:
+    """Spin ``node`` on rclpy's EventsExecutor until shutdown, SIGINT or SIGTERM.
+
+    The 1 kHz loop's cost is mostly the executor's: the SingleThreadedExecutor rebuilds its
+    wait set in Python on every wake-up (all of the node's services, parameter services
+    and QoS event handlers), about twice the CPU per state of the EventsExecutor
+    (``scripts/bench``, docs/performance.md). ``spin_once`` with a timeout, not ``spin``:
+    the latter busy-waits in this rclpy (a core at 80 % while idle). SIGINT and SIGTERM end
+    the loop between two callbacks: rclpy's own handlers raise KeyboardInterrupt wherever
+    the interpreter is, mostly inside a callback at 1 kHz, which the EventsExecutor reports
+    as a FATAL error with a traceback.
+    """
+    from rclpy.experimental import EventsExecutor
+
+    stop: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: stop.append(signum))
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while not stop and node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
 
 
 if __name__ == "__main__":

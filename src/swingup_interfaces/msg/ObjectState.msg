@@ -27,3 +27,4 @@ float64 pivot_acceleration    # m/s^2, horizontal, realised by the arm
 float64 pivot_reaction        # N, force the grip transmits to the bar (eq. 10)
 bool linear_slip              # the grip could not hold the bar against the pivot reaction
 uint32 linear_slip_count      # control steps with linear_slip since the reset
+bool safe_stop                # the simulator's safe state: commands lost, bar clamped, arm braked

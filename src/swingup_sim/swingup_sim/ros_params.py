@@ -64,3 +64,19 @@ def guard(node: Node, groups: dict[str, type]) -> None:
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(check)
+
+
+def init_or_exit(node_name: str, args: list[str] | None = None) -> None:
+    """``rclpy.init``, turning a bad command line (a missing or unparsable params file, a
+    malformed ``-p``) into one line on stderr and exit status 2 instead of a traceback."""
+    import sys
+
+    import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
+
+    try:
+        rclpy.init(args=args if args is not None else sys.argv)
+    except RCLError as exc:
+        reason = str(exc).split(", at ")[0].removeprefix("failed to initialize rcl: ")
+        print(f"{node_name}: bad command line or parameter file: {reason}", file=sys.stderr)
+        raise SystemExit(2) from None

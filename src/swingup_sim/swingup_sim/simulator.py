@@ -12,9 +12,15 @@ joint accelerations through the 3x3 planar pivot Jacobian (rows x, z, pitch):
 ``J qdd_arm = xdd_des - Jdot qd``. The bar row then gives the bar's acceleration from the
 friction torque, the joint torques come from RNEA on the full model with that acceleration,
 and ABA with those torques (and the friction torque on the bar joint) is the forward
-dynamics that is integrated. The exact model is used (no actuator dynamics, no torque
-saturation): peak torques and velocities are *reported* against the URDF limits
-(:class:`RunStats`), not enforced.
+dynamics that is integrated. By default the exact model is used (no actuator dynamics, no
+torque saturation): peak torques and velocities are *reported* against the URDF limits
+(:class:`RunStats`), not enforced. With ``torque_limit_scale`` > 0 the three arm torques
+are clipped to that fraction of the URDF ``effortLimit`` before ABA, so a demand beyond the
+motors' makes the pivot fall short of the commanded motion (and the PD terms then fight
+the resulting height and pitch errors). The friction state and the grip reaction of such a
+substep are still evaluated for the commanded motion (the bar row above); ABA integrates
+the bar under the clipped torques, and the next substep sees the realised motion. This is
+a departure from the paper's ideal pivot (Section III-A), off by default.
 
 Bar row. With the pivot's classical acceleration (ax, az) and the gripper's angular
 acceleration psi_ddot, the bar obeys ``I_p theta_ddot = tau_t + tau`` with the drive torque
@@ -132,6 +138,11 @@ class SimConfig:
     singularity_margin: float = doc(
         "closest the wrist may come to a singular boundary of its reach, m", default=0.02
     )
+    torque_limit_scale: float = doc(
+        "arm joint torques are clipped to this fraction of the URDF effortLimit before the "
+        "forward dynamics (0 = no limit, the ideal computed-torque arm; 1 = the UR5's), 1",
+        default=0.0,
+    )
 
     def __post_init__(self) -> None:
         require_positive(
@@ -139,7 +150,7 @@ class SimConfig:
         )
         require_non_negative(
             self, "karnopp_epsilon", "gripper_length", "kp_vertical", "kd_vertical",
-            "kp_pitch", "kd_pitch", "singularity_margin",
+            "kp_pitch", "kd_pitch", "singularity_margin", "torque_limit_scale",
         )
         if not (math.isfinite(self.pivot_x) and math.isfinite(self.pivot_z)):
             raise ValueError("pivot_x and pivot_z must be finite")
@@ -219,7 +230,9 @@ class RunStats:
 class Simulator:
     """The arm + bar; ``reset`` then ``step`` once per control period (see module doc)."""
 
-    def __init__(self, bar: BarParams, cfg: SimConfig | None = None) -> None:
+    def __init__(self, bar: BarParams, cfg: SimConfig | None = None,
+                 first_episode: int = 1) -> None:
+        """``first_episode``: the number the first :meth:`reset` gives its episode."""
         self.bar = bar
         self.cfg = cfg if cfg is not None else SimConfig()
         self.arm = arm_model.build_arm(bar, self.cfg.gripper_length)
@@ -227,7 +240,7 @@ class Simulator:
         self._data = self._model.createData()
         self._qdd = np.zeros(self._model.nv)  # reused RNEA input
         self._dq = np.zeros(self._model.nv)  # reused integration increment
-        self._episode = 0
+        self._episode = first_episode - 1  # reset() counts up
         self._constants()
         self._state: SimState | None = None
 
@@ -249,6 +262,9 @@ class Simulator:
         self._g_reaction = bar.gravity if cfg.physical_reaction else 0.0
         self._fid = self.arm.pivot_frame
         self._substeps = cfg.substeps
+        # Joint torque limits (None: the ideal arm); floats for the inner loop.
+        scale = cfg.torque_limit_scale
+        self._tmax = tuple(float(x) * scale for x in self.arm.effort_limit) if scale else None
 
     # ----------------------------------------------------------------------------- API
 
@@ -435,6 +451,12 @@ class Simulator:
         tau = pin.rnea(model, data, q, v, qdd)
         tau[3] = tau_f
         t0, t1, t2, _ = tau.tolist()
+        lim = self._tmax
+        if lim is not None and (abs(t0) > lim[0] or abs(t1) > lim[1] or abs(t2) > lim[2]):
+            # Saturated actuators: ABA below integrates what the motors can give.
+            t0 = tau[0] = max(-lim[0], min(lim[0], t0))
+            t1 = tau[1] = max(-lim[1], min(lim[1], t1))
+            t2 = tau[2] = max(-lim[2], min(lim[2], t2))
         a0, a1, a2, ab = pin.aba(model, data, q, v, tau).tolist()
         if contact != Contact.SLIP:
             vb_new = 0.0  # held: no relative motion (ABA leaves only round-off here)

@@ -50,6 +50,7 @@ import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import Point
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -63,6 +64,7 @@ from swingup_interfaces.srv import ResetSim
 from swingup_sim import arm as arm_model
 from swingup_sim import ros_params
 from swingup_sim.bar import BarParams
+from swingup_sim.imperfections import Imperfections, ImperfectPlant
 from swingup_sim.params import ConfigError, doc, require_positive
 from swingup_sim.simulator import SimConfig, SimState, Simulator, WorkspaceError
 
@@ -134,7 +136,12 @@ class SimulatorNode(Node):
             for f in fields(cls)
         }
         self.add_on_set_parameters_callback(self._refuse_changes)
-        self.sim = Simulator(self.bar, self.cfg)
+        # Episode numbers must not repeat when the simulator restarts (the controller and the
+        # supervisor tell episodes apart by them): start from a number derived from the
+        # clock, 10 per second, far ahead of any previous run's count.
+        first = int(time.time() * 10.0) % 2**31
+        self.sim = Simulator(self.bar, self.cfg, first_episode=first)
+        self.sim = self._imperfect(self.sim)  # imperfections.*: all off by default
         n = self.node_cfg
         try:
             state = self.sim.reset(n.initial_theta, n.initial_pitch, n.initial_theta_goal)
@@ -143,6 +150,7 @@ class SimulatorNode(Node):
         self.ignored_commands = 0
         self._phase = GripperCommand.IDLE
         self._latest = (0.0, self.cfg.max_normal_force)
+        self._t_offset = self._last_t = 0.0  # s: sim time = offset + the episode's own t
         self._last_valid = self._last_publish = time.monotonic()
         self._faulted = False
         self._run_timer = None
@@ -163,6 +171,26 @@ class SimulatorNode(Node):
 
     # ------------------------------------------------------------------ set-up
 
+    def _imperfect(self, sim: Simulator):
+        """The ``imperfections.*`` group (:mod:`swingup_sim.imperfections`, all off by
+        default, ``config/imperfections.yaml``): when one is on, the node publishes the
+        measured state (noisy, late bar) and the commands pass through the gripper's delay
+        and lag and the arm's acceleration limit (:class:`ImperfectPlant`). The model
+        mismatch fields belong to the controller (give it other ``bar.*``): refused here."""
+        imp = ros_params.declare(self, Imperfections, "imperfections.")
+        self._declared |= {f"imperfections.{f.name}" for f in fields(Imperfections)}
+        if imp.model_active:
+            raise ConfigError("imperfections: the model mismatch (mass_error, inertia_error, "
+                              "com_offset_error, nu_error) is the controller's: give the "
+                              "controller node other bar.* values instead")
+        self.imperfections = imp
+        if not imp.plant_active:
+            return sim
+        try:
+            return ImperfectPlant(sim, imp)
+        except ValueError as exc:
+            raise ConfigError(f"imperfections: {exc}") from None
+
     def _make_interfaces(self) -> None:
         qos = QoSProfile(
             depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
@@ -171,11 +199,17 @@ class SimulatorNode(Node):
             depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL,
         )
-        self._pub_state = self.create_publisher(ObjectState, STATE_TOPIC, qos)
-        self._pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, qos)
-        self._pub_joints = self.create_publisher(JointState, JOINT_TOPIC, qos)
-        self._pub_markers = self.create_publisher(MarkerArray, MARKER_TOPIC, qos)
-        self._pub_ignored = self.create_publisher(UInt64, IGNORED_TOPIC, latched)
+        # No QoS event handlers on the publishers: rclpy's default ones (which only log an
+        # incompatible QoS or type, as the subscriber's own handler also does) are two
+        # waitables each that the executor re-adds to its wait set at every wake-up, i.e.
+        # on every step (about 10 % of the node's CPU per step, docs/performance.md).
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        pub = self.create_publisher
+        self._pub_state = pub(ObjectState, STATE_TOPIC, qos, event_callbacks=quiet)
+        self._pub_clock = pub(Clock, CLOCK_TOPIC, qos, event_callbacks=quiet)
+        self._pub_joints = pub(JointState, JOINT_TOPIC, qos, event_callbacks=quiet)
+        self._pub_markers = pub(MarkerArray, MARKER_TOPIC, qos, event_callbacks=quiet)
+        self._pub_ignored = pub(UInt64, IGNORED_TOPIC, latched, event_callbacks=quiet)
         self.create_subscription(GripperCommand, COMMAND_TOPIC, self._on_command, qos)
         self.create_service(ResetSim, RESET_SERVICE, self._on_reset)
         self._pub_ignored.publish(UInt64(data=0))
@@ -256,6 +290,9 @@ class SimulatorNode(Node):
             response.pivot_position = self.sim.state.pivot_position
             return response
         self._faulted = False
+        # Sim time goes on across episodes (each restarts the simulator's own t at 0), so
+        # /clock never jumps back for the nodes and bags that run on it.
+        self._t_offset = self._last_t + self.cfg.control_dt
         self._phase = GripperCommand.IDLE
         self._latest = (0.0, self.cfg.max_normal_force)
         self._last_valid = time.monotonic()
@@ -333,7 +370,8 @@ class SimulatorNode(Node):
     # ------------------------------------------------------------------ publishing
 
     def _publish(self, state: SimState, markers: bool) -> None:
-        stamp = _stamp(state.t)
+        self._last_t = self._t_offset + state.t
+        stamp = _stamp(self._last_t)
         self._clock_msg.clock = stamp
         self._pub_clock.publish(self._clock_msg)
         joints = self._joint_msg
@@ -361,6 +399,7 @@ class SimulatorNode(Node):
         m.pivot_position, m.pivot_velocity = s.pivot_position, s.pivot_velocity
         m.pivot_acceleration, m.pivot_reaction = s.pivot_acceleration, s.pivot_reaction
         m.linear_slip, m.linear_slip_count = s.linear_slip, s.linear_slip_count
+        m.safe_stop = s.safe_stop
 
     def _publish_markers(self, state: SimState, stamp: TimeMsg) -> None:
         shoulder, elbow, wrist, pivot, com = arm_model.link_points(
@@ -380,7 +419,7 @@ class SimulatorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point ``simulator``: exits 2 with one line on stderr for a bad parameter."""
-    rclpy.init(args=args if args is not None else sys.argv)
+    ros_params.init_or_exit("simulator", args)
     try:
         node = SimulatorNode()
     except ConfigError as exc:
