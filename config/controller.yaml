@@ -40,3 +40,10 @@
       reach_limit_m: 0.35           # m, largest |x - x_0| of the pivot either way
       pitch_step_rad: 0.08726646    # rad (5 deg), candidate grid
       pitch_rollouts: 72            # 1, model rollouts tried at most
+      # State estimator before Algorithm 1 (swingup_controller.estimator), beyond the paper
+      estimator: none               # none (measured state as is) | ekf (Kalman filter, eq. 3 model)
+      estimator_theta_std: 0.001    # rad, std of the measured theta
+      estimator_rate_std: 0.0       # rad/s, std of the measured theta_dot fused; 0 = not used
+      estimator_accel_std: 20.0     # rad/s^2, process noise: unmodelled angular acceleration
+      estimator_disturbance_std: 10.0  # rad/s^2/sqrt(s), random walk of the disturbance state
+      estimator_latency_s: 0.0      # s, known sensing latency predicted through (whole periods)

@@ -27,6 +27,8 @@ PREFIX = "controller."
 LAWS = ("compensated", "paper")
 #: ``slip_model`` values, as ``swingup_sim.bar.pivot_reaction(physical=...)``.
 SLIP_MODELS = ("physical", "paper")
+#: ``estimator`` values: the measured state as is, or the EKF of ``estimator``.
+ESTIMATORS = ("none", "ekf")
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,23 @@ class ControllerConfig:
     pitch_step_rad: float = doc("pitch selection: candidate grid spacing, rad",
                                 default=math.radians(5.0))
     pitch_rollouts: int = doc("pitch selection: model rollouts tried at most, 1", default=72)
+    estimator: str = doc(
+        "state estimate fed to Algorithm 1: 'none' (the measured state as is) or 'ekf' "
+        "(extended Kalman filter on (phi, phi_dot) with the eq. (3) model, see estimator)",
+        default="none")
+    estimator_theta_std: float = doc("EKF: std of the measured theta, rad", default=1e-3)
+    estimator_rate_std: float = doc(
+        "EKF: std of the measured theta_dot it fuses (0 = theta_dot is not used, only "
+        "theta), rad/s", default=0.0)
+    estimator_accel_std: float = doc(
+        "EKF: process noise, std of the unmodelled angular acceleration held over a control "
+        "period, rad/s^2", default=20.0)
+    estimator_disturbance_std: float = doc(
+        "EKF: random-walk intensity of the estimated disturbance acceleration that absorbs "
+        "model errors (0 = no disturbance state), rad/s^2 per sqrt(s)", default=10.0)
+    estimator_latency_s: float = doc(
+        "EKF: known sensing latency, predicted through with the commands sent since "
+        "(a whole number of control periods), s", default=0.0)
 
     def __post_init__(self) -> None:
         require_positive(
@@ -102,7 +121,9 @@ class ControllerConfig:
             "control_period_s", "lost_state_periods", "timeout_s", "settle_timeout_s",
             "reach_limit_m", "pitch_step_rad",
         )
-        require_non_negative(self, "min_energy_gap", "energy_bias")
+        require_non_negative(self, "min_energy_gap", "energy_bias", "estimator_rate_std",
+                             "estimator_disturbance_std", "estimator_latency_s")
+        require_positive(self, "estimator_theta_std", "estimator_accel_std")
         self._check_choices()
         self._check_ranges()
 
@@ -112,6 +133,10 @@ class ControllerConfig:
         if self.slip_model not in SLIP_MODELS:
             raise ValueError(
                 f"slip_model must be one of {', '.join(SLIP_MODELS)}, got {self.slip_model!r}"
+            )
+        if self.estimator not in ESTIMATORS:
+            raise ValueError(
+                f"estimator must be one of {', '.join(ESTIMATORS)}, got {self.estimator!r}"
             )
 
     def _check_ranges(self) -> None:
@@ -146,4 +171,4 @@ def load(paths: list[str | Path], node_name: str = "controller") -> ControllerCo
     return build(ControllerConfig, values, PREFIX, strict=True)
 
 
-__all__ = ["LAWS", "SLIP_MODELS", "ConfigError", "ControllerConfig", "load"]
+__all__ = ["ESTIMATORS", "LAWS", "SLIP_MODELS", "ConfigError", "ControllerConfig", "load"]

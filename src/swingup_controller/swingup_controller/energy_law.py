@@ -117,7 +117,8 @@ def swing_acceleration(
     ``normal_force`` the per-jaw force whose friction is to be cancelled (only used when
     ``compensate``, and only while E < target: one-sided compensation, see the module doc).
     """
-    a = paper_law(bar, gain, phi, phi_dot, e_goal)
-    if compensate and energy(bar, phi, phi_dot) < e_goal:
+    e = energy(bar, phi, phi_dot)  # once: the law and the one-sided test both need it
+    a = gain * (e - e_goal) * phi_dot * math.cos(phi)  # paper_law, eq. (18)
+    if compensate and e < e_goal:
         a += friction_compensation(bar, normal_force, phi, phi_dot, cos_min)
     return clip(a, limit)

@@ -1,0 +1,346 @@
+"""Robustness of the regrasp: success rate against the level of each imperfection.
+
+For each imperfection of ``swingup_sim.imperfections`` (and the simulator's joint torque
+limit), a sweep of its level from none to clearly too much, over a fixed set of regrasps
+(the paper's two cases at the paper's pitch of 130 deg, and six more with automatic pitch),
+each run headless (``swingup_controller.headless.run_regrasp``, friction on) without and
+with the EKF (``swingup_controller.estimator``). The EKF is told the sensors' specification
+(noise stds, latency: ``headless.calibrated``), not the model mismatch nor the actuation
+imperfections. Model mismatch levels are ratios k >= 1 of the controller's value to the
+true one, run both ways (k and 1/k), so each of their levels has twice the runs. Noise runs
+use three seeds per regrasp, the same at every level (common random numbers). A regrasp the
+planner rejects counts as not successful.
+
+Writes to ``--out`` (default ``out/robustness``): ``robustness.csv`` (one row per run),
+``robustness_summary.csv`` (success share per imperfection, level and estimator),
+``robustness_thresholds.csv`` (where the share falls below 90 %) and ``robustness.png``
+(small multiples: one panel per imperfection, share of successful regrasps against the
+level, without and with the EKF). Parallel (``--jobs``, all cores by default), with a
+progress line; Ctrl-C keeps what is done (exit status 130). ``--quick``: the two paper
+cases and only the strongest level of each imperfection (for tests).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections import Counter, defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sweep import Progress, default_jobs, parallel_map, write_csv
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_OUT = ROOT / "out" / "robustness"
+#: Share of successful regrasps reported as the threshold.
+THRESHOLD = 0.9
+#: The fixed regrasps: (theta_initial, theta_goal, pitch or None = automatic), deg.
+PAIRS = (
+    (80.0, -110.0, 130.0),  # the paper's swing-up (Section V)
+    (-80.0, 110.0, 130.0),  # the paper's swing-down
+    (0.0, 90.0, None),
+    (30.0, -30.0, None),
+    (170.0, -170.0, None),
+    (-45.0, 135.0, None),
+    (60.0, -150.0, None),
+    (-120.0, 20.0, None),
+)
+QUICK_PAIRS = 2
+#: Seeds per regrasp and level of the noise studies.
+NOISE_REPEATS = 3
+
+
+@dataclass(frozen=True)
+class Study:
+    """One imperfection: its levels (the first is none) and how a level is imposed."""
+
+    key: str
+    label: str
+    unit: str
+    levels: tuple[float, ...]
+    field: str  # Imperfections field, or "torque_limit_scale" (SimConfig)
+    scale: float = 1.0  # field value = level x scale (e.g. ms -> s)
+    ratio: bool = False  # a mismatch ratio k: run with fractions k - 1 and 1/k - 1
+    repeats: int = 1  # noise: runs per regrasp and level, each with its own seed
+
+    def settings(self, level: float, sign: int) -> tuple[dict, dict]:
+        """(Imperfections kwargs, SimConfig kwargs) for ``level`` (``sign`` for ratios)."""
+        if self.ratio:
+            value = level - 1.0 if sign > 0 else 1.0 / level - 1.0
+        else:
+            value = level * self.scale
+        if self.field == "torque_limit_scale":
+            return {}, {"torque_limit_scale": value}
+        return {self.field: value}, {}
+
+    @property
+    def signs(self) -> tuple[int, ...]:
+        return (1, -1) if self.ratio else (1,)
+
+
+STUDIES = {s.key: s for s in (
+    Study("mass", "mass m mismatch", "controller/true, both ways",
+          (1.0, 1.05, 1.1, 1.2, 1.3, 1.5, 1.75, 2.0, 3.0), "mass_error", ratio=True),
+    Study("inertia", "inertia I mismatch", "controller/true, both ways",
+          (1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0, 50.0), "inertia_error", ratio=True),
+    Study("com_offset", "COM offset l mismatch", "controller/true, both ways",
+          (1.0, 1.02, 1.05, 1.1, 1.15, 1.2, 1.3, 1.5, 2.0), "com_offset_error", ratio=True),
+    Study("nu", "friction nu mismatch", "controller/true, both ways",
+          (1.0, 1.2, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0, 50.0), "nu_error", ratio=True),
+    Study("theta_noise", "noise on theta", "std, deg",
+          (0.0, 0.01, 0.03, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0, 5.0), "theta_noise_std",
+          scale=math.pi / 180.0, repeats=NOISE_REPEATS),
+    Study("theta_dot_noise", "noise on theta_dot", "std, rad/s",
+          (0.0, 0.01, 0.03, 0.1, 0.2, 0.3, 0.5, 1.0, 3.0, 10.0), "theta_dot_noise_std",
+          repeats=NOISE_REPEATS),
+    Study("latency", "sensing latency", "ms",
+          (0.0, 1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 50.0), "latency_s", scale=1e-3),
+    Study("force_delay", "gripper force delay", "ms",
+          (0.0, 1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0), "force_delay_s", scale=1e-3),
+    Study("force_lag", "gripper force lag", "time constant, ms",
+          (0.0, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0), "force_lag_s", scale=1e-3),
+    Study("accel_limit", "pivot acceleration limit", "m/s^2 (inf = none)",
+          (math.inf, 40.0, 35.0, 30.0, 25.0, 20.0, 15.0, 10.0, 5.0), "accel_limit"),
+    Study("torque_limit", "joint torque limit", "x URDF effortLimit (inf = none)",
+          (math.inf, 2.0, 1.5, 1.25, 1.0, 0.8, 0.6, 0.5, 0.4, 0.3), "torque_limit_scale"),
+)}
+
+
+def _impose(study: Study, level: float, sign: int) -> tuple[dict, dict]:
+    """As Study.settings, with inf (no limit) as the fields' 0 = off."""
+    if math.isinf(level):
+        return {}, {}
+    return study.settings(level, sign)
+
+
+# ---------------------------------------------------------------------- runs
+
+
+def run_task(task: tuple[str, float, int, int, bool, int]) -> dict:
+    """Worker: one regrasp of PAIRS[pair] with one study's level imposed (``rep``: which of
+    the study's repeats, i.e. which noise seed)."""
+    from swingup_controller.config import ControllerConfig
+    from swingup_controller.headless import calibrated, run_regrasp
+    from swingup_sim.imperfections import Imperfections
+    from swingup_sim.simulator import SimConfig
+
+    key, level, sign, pair, estimator, rep = task
+    imp_kwargs, sim_kwargs = ({}, {}) if key == "baseline" else _impose(STUDIES[key], level,
+                                                                       sign)
+    imp = Imperfections(seed=pair + 1 + 100 * rep, **imp_kwargs)
+    cfg = calibrated(ControllerConfig(), imp) if estimator else ControllerConfig()
+    theta_i, theta_g, pitch = PAIRS[pair]
+    row = run_regrasp(math.radians(theta_i), math.radians(theta_g),
+                      None if pitch is None else math.radians(pitch),
+                      sim_cfg=SimConfig(**sim_kwargs), ctrl_cfg=cfg, imperfections=imp,
+                      estimator=estimator)
+    row.update(study=key, level=level, sign=sign, pair=pair, rep=rep)
+    return row
+
+
+def tasks_for(studies: list[Study], levels_of, pairs: int) -> list[tuple]:
+    """The baseline (no imperfection) once, then every study's other levels."""
+    tasks = [("baseline", 0.0, 1, p, est, 0) for est in (False, True) for p in range(pairs)]
+    for study in studies:
+        for level in levels_of(study)[1:]:
+            for sign in study.signs:
+                for est in (False, True):
+                    tasks += [(study.key, level, sign, p, est, rep) for p in range(pairs)
+                              for rep in range(study.repeats)]
+    return tasks
+
+
+# ---------------------------------------------------------------------- summary
+
+
+def summarise(rows: list[dict], studies: list[Study], levels_of) -> list[dict]:
+    """Per study, level and estimator: runs, successes, rejections, failures, share."""
+    groups: dict[tuple, Counter] = defaultdict(Counter)
+    for row in rows:
+        groups[(row["study"], row["level"], row["estimator"])][row["outcome"]] += 1
+    summary = []
+    for study in studies:
+        for index, level in enumerate(levels_of(study)):
+            for est in ("none", "ekf"):
+                key = ("baseline", 0.0, est) if index == 0 else (study.key, level, est)
+                c = groups.get(key)
+                if not c:
+                    continue
+                runs = sum(c.values())
+                summary.append({
+                    "study": study.key, "level_index": index, "level": level,
+                    "unit": study.unit, "estimator": est, "runs": runs,
+                    "success": c["success"], "rejected": c["rejected"], "failed": c["failed"],
+                    "success_share": c["success"] / runs,
+                })
+    return summary
+
+
+def thresholds(summary: list[dict], studies: list[Study]) -> list[dict]:
+    """Per study and estimator: the last level at >= 90 % before the first below it."""
+    out = []
+    for study in studies:
+        for est in ("none", "ekf"):
+            points = sorted((s for s in summary if s["study"] == study.key
+                             and s["estimator"] == est), key=lambda s: s["level_index"])
+            if not points:
+                continue
+            below = next((p for p in points if p["success_share"] < THRESHOLD), None)
+            if below is None:
+                holds, text = points[-1]["level"], (
+                    f">= 90 % at every level tested (up to {_fmt(points[-1]['level'])})")
+                first_below = math.nan
+            else:
+                before = [p for p in points if p["level_index"] < below["level_index"]]
+                holds = before[-1]["level"] if before else math.nan
+                first_below = below["level"]
+                text = (f"below 90 % at {_fmt(first_below)} ({below['success']}/"
+                        f"{below['runs']})" + (f", >= 90 % up to {_fmt(holds)}" if before
+                                               else ", already without the imperfection"))
+            out.append({"study": study.key, "unit": study.unit, "estimator": est,
+                        "holds_up_to": holds, "first_below": first_below, "summary": text})
+    return out
+
+
+def _fmt(level: float) -> str:
+    if math.isinf(level):
+        return "none"
+    return f"{level:g}"
+
+
+# ---------------------------------------------------------------------- plot
+
+
+def plot(summary: list[dict], limits: list[dict], studies: list[Study], path: Path,
+         title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cols = 4
+    rows_ = math.ceil((len(studies) + 1) / cols)
+    fig, axes = plt.subplots(rows_, cols, figsize=(4.3 * cols, 3.3 * rows_),
+                             constrained_layout=True, squeeze=False)
+    flat = axes.ravel()
+    styles = {"none": ("tab:blue", "o", "-", "no estimator"),
+              "ekf": ("tab:orange", "s", "--", "EKF")}
+    for ax, study in zip(flat, studies, strict=False):
+        points = [s for s in summary if s["study"] == study.key]
+        levels = sorted({(s["level_index"], s["level"]) for s in points})
+        for est, (colour, marker, line, label) in styles.items():
+            mine = sorted((s for s in points if s["estimator"] == est),
+                          key=lambda s: s["level_index"])
+            ax.plot([s["level_index"] for s in mine], [s["success_share"] for s in mine],
+                    color=colour, marker=marker, linestyle=line, label=label, markersize=4.5)
+        ax.axhline(THRESHOLD, color="0.5", linestyle=":", linewidth=1)
+        ax.set_xticks([i for i, _ in levels])
+        ax.set_xticklabels([_tick(study, lv) for _, lv in levels], rotation=45, fontsize=7.5)
+        ax.set_ylim(-0.04, 1.04)
+        ax.set_title(study.label, fontsize=10)
+        ax.set_xlabel(study.unit, fontsize=8)
+        ax.set_ylabel("share successful", fontsize=8)
+        ax.grid(alpha=0.3)
+    flat[0].legend(fontsize=8, loc="lower left")
+    text_ax = flat[len(studies)]
+    text_ax.axis("off")
+    lines = [f"last level with >= {THRESHOLD:.0%} success", "(no estimator | EKF)", ""]
+    by = {(t["study"], t["estimator"]): t for t in limits}
+    for study in studies:
+        a, b = by.get((study.key, "none")), by.get((study.key, "ekf"))
+        lines.append(f"{study.key:<16} {_limit(a):>8} | {_limit(b):<8}")
+    text_ax.text(0.0, 1.0, "\n".join(lines), family="monospace", fontsize=8, va="top")
+    for ax in flat[len(studies) + 1:]:
+        ax.axis("off")
+    fig.suptitle(title, fontsize=11)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _tick(study: Study, level: float) -> str:
+    if math.isinf(level) or (level == 1.0 and study.ratio) or (level == 0.0):
+        return "none"
+    return f"{level:g}"
+
+
+def _limit(t: dict | None) -> str:
+    if t is None:
+        return "-"
+    study = STUDIES[t["study"]]
+    if math.isnan(t["first_below"]):
+        return f">{_tick(study, t['holds_up_to'])}"
+    if math.isnan(t["holds_up_to"]):
+        return "<none"
+    return _tick(study, t["holds_up_to"])
+
+
+# ---------------------------------------------------------------------- main
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="robustness", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--jobs", type=int, default=default_jobs(),
+                        help="worker processes (default: all cores)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help="output directory (default out/robustness)")
+    parser.add_argument("--studies", default="",
+                        help=f"comma-separated subset of: {', '.join(STUDIES)}")
+    parser.add_argument("--quick", action="store_true",
+                        help="the two paper cases, only no and the strongest level (tests)")
+    args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error("--jobs must be >= 1")
+    keys = [k.strip() for k in args.studies.split(",") if k.strip()] or list(STUDIES)
+    unknown = [k for k in keys if k not in STUDIES]
+    if unknown:
+        parser.error(f"unknown studies {', '.join(unknown)}; choose from {', '.join(STUDIES)}")
+    studies = [STUDIES[k] for k in keys]
+    pairs = QUICK_PAIRS if args.quick else len(PAIRS)
+
+    def levels_of(study: Study) -> tuple[float, ...]:
+        return (study.levels[0], study.levels[-1]) if args.quick else study.levels
+
+    tasks = tasks_for(studies, levels_of, pairs)
+    print(f"robustness: {len(tasks)} regrasps ({len(studies)} imperfections, {pairs} pairs, "
+          f"without and with the EKF), {args.jobs} jobs", file=sys.stderr)
+    progress = Progress(len(tasks), "robustness")
+    results, interrupted = parallel_map(run_task, tasks, args.jobs, progress)
+    progress.close()
+    elapsed = time.monotonic() - progress.start
+    rows = [r for r in results if r is not None]
+    from swingup_controller.headless import FIELDS
+
+    out = args.out
+    write_csv(out / "robustness.csv", rows, ("study", "level", "sign", "pair", "rep", *FIELDS))
+    summary = summarise(rows, studies, levels_of)
+    write_csv(out / "robustness_summary.csv", summary,
+              ("study", "level_index", "level", "unit", "estimator", "runs", "success",
+               "rejected", "failed", "success_share"))
+    limits = thresholds(summary, studies)
+    write_csv(out / "robustness_thresholds.csv", limits,
+              ("study", "unit", "estimator", "holds_up_to", "first_below", "summary"))
+    status = (f"interrupted: {len(rows)} of {len(tasks)} runs" if interrupted
+              else f"{len(rows)} runs")
+    counts = Counter(r["outcome"] for r in rows)
+    plot(summary, limits, studies, out / "robustness.png",
+         f"Regrasp robustness: share of {pairs} regrasps that succeed vs each imperfection's "
+         f"level (mismatch: x2, both ways; noise: x{NOISE_REPEATS} seeds); friction on "
+         f"({status})")
+    print(f"robustness: {status} in {elapsed:.1f} s ({counts['success']} success, "
+          f"{counts['rejected']} rejected, {counts['failed']} failed)", file=sys.stderr)
+    print(f"where the share of successful regrasps falls below {THRESHOLD:.0%}:",
+          file=sys.stderr)
+    for t in limits:
+        print(f"  {t['study']:<16} {t['estimator']:<4} {t['summary']}  [{t['unit']}]",
+              file=sys.stderr)
+    print(f"robustness: wrote {out}/robustness.csv, robustness_summary.csv, "
+          f"robustness_thresholds.csv and robustness.png", file=sys.stderr)
+    return 130 if interrupted else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,338 @@
+"""Success map of the regrasp over (theta_initial, theta_goal), headless, in parallel.
+
+Every ordered pair of a grid of angles in (-180, 180] deg (default every 10 deg, ``--step 5``
+for a finer map) is planned and run as the supervisor would (automatic pitch, or one fixed
+``--pitch``, and the pivot placement of ``swingup_controller.request.plan`` with the arm's
+travel), friction on, on the simulator library (no ROS):
+``swingup_controller.headless.run_regrasp``, one process per core (``--jobs``). Writes
+``sweep.csv`` (one row per pair) and ``sweep.png`` (three heat maps: the outcome and why,
+the catch time, the peak commanded pivot acceleration) to ``--out`` (default
+``out/sweep``). Ctrl-C stops it cleanly: the pairs done so far are
+written (the map shows the rest as "not run") and the exit status is 130.
+
+The progress line (stderr) and the parallel runner are shared with ``robustness.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import signal
+import sys
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_OUT = ROOT / "out" / "sweep"
+#: The paper's two cases (Section V): (theta_initial, theta_goal), deg.
+PAPER_CASES = ((80, -110), (-80, 110))
+#: --quick: a 4 x 4 grid (for tests).
+QUICK_STEP = 90.0
+
+# Colours of the outcome map, by kind (headless.KINDS); "not run": an interrupted sweep.
+COLOURS = {
+    "done": "#2ca02c",
+    "nothing to regrasp": "#f0f0f0",
+    "no pitch": "#b0b0b0",
+    "travel": "#9ecae1",
+    "energy gap (23)/(25)": "#cfcfcf",
+    "goal near upright (24)": "#6baed6",
+    "same side (26)": "#3182bd",
+    "no breakaway": "#8c8c8c",
+    "would stick": "#5a5a5a",
+    "model rollout fails": "#08519c",
+    "pitch refused": "#393939",
+    "no catch (timeout)": "#d62728",
+    "not settled (timeout)": "#ff9896",
+    "linear slip": "#ff7f0e",
+    "clamp lost": "#9467bd",
+    "workspace": "#8c564b",
+    "inaccurate": "#e377c2",
+    "lost state": "#bcbd22",
+    "other": "#000000",
+    "not run": "#ffffff",
+}
+
+
+# ---------------------------------------------------------------------- progress + pool
+
+
+def _format_time(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "--:--"
+    m, s = divmod(round(seconds), 60)
+    return f"{m}:{s:02d}"
+
+
+class Progress:
+    """A one-line progress bar on stderr (redrawn in place on a terminal, else a line every
+    10 %), with counts of the outcomes. Wall-clock time is for display only."""
+
+    def __init__(self, total: int, label: str, stream=sys.stderr, width: int = 28) -> None:
+        self.total, self.label, self.stream, self.width = total, label, stream, width
+        self.done = 0
+        self.counts: Counter[str] = Counter()
+        self.start = time.monotonic()
+        self._last_draw = 0.0
+        self._tty = hasattr(stream, "isatty") and stream.isatty()
+        self._next_line = 0.1
+
+    def update(self, outcome: str) -> None:
+        self.done += 1
+        self.counts[outcome] += 1
+        now = time.monotonic()
+        fraction = self.done / self.total if self.total else 1.0
+        if self._tty:
+            if now - self._last_draw >= 0.1 or self.done == self.total:
+                self._last_draw = now
+                self.stream.write("\r" + self.line() + "\033[K")
+                self.stream.flush()
+        elif fraction >= self._next_line or self.done == self.total:
+            self._next_line = math.floor(fraction * 10 + 1) / 10
+            self.stream.write(self.line() + "\n")
+            self.stream.flush()
+
+    def line(self) -> str:
+        elapsed = time.monotonic() - self.start
+        fraction = self.done / self.total if self.total else 1.0
+        filled = round(self.width * fraction)
+        rate = self.done / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else math.inf
+        counts = " ".join(f"{k} {self.counts[k]}" for k in ("success", "rejected", "failed")
+                          if k in self.counts or k == "success")
+        return (f"{self.label} [{'#' * filled}{'-' * (self.width - filled)}] "
+                f"{self.done}/{self.total} {100 * fraction:3.0f}%  {counts}  "
+                f"{rate:.1f}/s  elapsed {_format_time(elapsed)}  eta {_format_time(eta)}")
+
+    def close(self) -> None:
+        if self._tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C is the parent's to handle (workers finish their task)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def default_jobs() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+        os.cpu_count() or 1)
+
+
+def parallel_map(fn: Callable[[Any], dict], tasks: Sequence[Any], jobs: int,
+                 progress: Progress) -> tuple[list[dict | None], bool]:
+    """``fn`` over ``tasks`` in ``jobs`` processes; ``(results in task order, interrupted)``.
+
+    Each result must be a dict with an ``outcome`` (counted on the progress line). On Ctrl-C
+    the queued tasks are dropped and the results so far returned (None for the rest); the
+    workers ignore SIGINT and finish the task they are on, then exit.
+    """
+    results: list[dict | None] = [None] * len(tasks)
+    if jobs <= 1:
+        try:
+            for i, task in enumerate(tasks):
+                results[i] = fn(task)
+                progress.update(results[i]["outcome"])
+        except KeyboardInterrupt:
+            return results, True
+        return results, False
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint)
+    interrupted = False
+    pending: dict = {}
+    try:
+        pending = {pool.submit(fn, task): i for i, task in enumerate(tasks)}
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                i = pending.pop(fut)
+                results[i] = fut.result()
+                progress.update(results[i]["outcome"])
+    except KeyboardInterrupt:
+        interrupted = True
+        # Cancel the queued tasks here: shutdown(cancel_futures=True) alone does not once the
+        # executor object is gone (its manager thread only holds a weak reference to it).
+        for fut in pending:
+            fut.cancel()
+        for fut, i in pending.items():
+            if fut.done() and not fut.cancelled() and fut.exception() is None:
+                results[i] = fut.result()
+    finally:
+        pool.shutdown(wait=not interrupted, cancel_futures=True)
+    return results, interrupted
+
+
+# ---------------------------------------------------------------------- CSV
+
+
+def _cell(value: Any) -> Any:
+    if isinstance(value, float):
+        return "" if math.isnan(value) else f"{value:.6g}"
+    return value
+
+
+def write_csv(path: Path, rows: Iterable[dict], fields: Sequence[str]) -> None:
+    """Rows as CSV (NaN as an empty cell, floats to 6 significant digits)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(fields), extrasaction="ignore")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: _cell(row.get(k, "")) for k in fields})
+
+
+# ---------------------------------------------------------------------- the sweep
+
+
+def grid(step: float) -> list[float]:
+    """Angles (deg) in (-180, 180] every ``step`` deg."""
+    n = round(360.0 / step)
+    if n < 1 or abs(n * step - 360.0) > 1e-9:
+        raise SystemExit(f"sweep: --step must divide 360 deg, got {step:g}")
+    return [-180.0 + step * (k + 1) for k in range(n)]
+
+
+def run_pair(task: tuple) -> dict:
+    """Worker: one ``(theta_initial, theta_goal, estimator[, pitch])``, angles in deg
+    (pitch None or absent: automatic), headless (see module doc)."""
+    from swingup_controller.headless import run_regrasp
+
+    theta_i, theta_g, estimator, *rest = task
+    pitch = rest[0] if rest else None
+    return run_regrasp(math.radians(theta_i), math.radians(theta_g),
+                       None if pitch is None else math.radians(pitch), estimator=estimator)
+
+
+def plot(rows: list[dict], angles: list[float], path: Path, title: str) -> None:
+    """Three heat maps (outcome and why, catch time, peak commanded |a|) as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    from swingup_controller.headless import KINDS
+
+    n = len(angles)
+    index = {round(a, 6): k for k, a in enumerate(angles)}
+    order = [kind for outcome in ("success", "rejected", "failed") for kind in KINDS[outcome]]
+    order.append("not run")
+    kinds = np.full((n, n), order.index("not run"))
+    catch = np.full((n, n), np.nan)
+    accel = np.full((n, n), np.nan)
+    for row in rows:
+        i = index[round(row["theta_initial_deg"], 6)]
+        j = index[round(row["theta_goal_deg"], 6)]
+        kinds[i, j] = order.index(row["kind"]) if row["kind"] in order else order.index("other")
+        if row["outcome"] == "success":
+            catch[i, j] = row["catch_time_s"]
+            accel[i, j] = row["peak_pivot_acceleration_m_s2"]
+    step = angles[1] - angles[0] if n > 1 else 360.0
+    edges = np.append(np.array(angles) - step / 2, angles[-1] + step / 2)
+    fig, axes = plt.subplots(1, 3, figsize=(19.5, 7.4), constrained_layout=True)
+    cmap = ListedColormap([COLOURS[k] for k in order])
+    axes[0].pcolormesh(edges, edges, kinds, cmap=cmap, vmin=-0.5, vmax=len(order) - 0.5)
+    present = Counter(order[k] for k in kinds.ravel())
+    handles = [Patch(facecolor=COLOURS[k], edgecolor="0.4", label=f"{_legend(k)} ({present[k]})")
+               for k in order if present[k]]
+    axes[0].legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2,
+                   fontsize=8.5, frameon=False)
+    axes[0].set_title("outcome (and why)")
+    for ax, data, label, cm in ((axes[1], catch, "catch time (s)", "viridis"),
+                                (axes[2], accel, "peak commanded |a| (m/s$^2$)", "plasma")):
+        ax.set_facecolor("0.88")
+        mesh = ax.pcolormesh(edges, edges, np.ma.masked_invalid(data), cmap=cm)
+        fig.colorbar(mesh, ax=ax, orientation="horizontal", pad=0.02, aspect=40,
+                     label=f"{label}, successes only (grey: not a success)")
+        ax.set_title(label)
+    ticks = list(range(-180, 181, 45 if n >= 8 else 90))
+    for ax in axes:
+        ax.set_aspect("equal")
+        ax.set_xticks(ticks)
+        ax.set_yticks(ticks)
+        ax.set_xlim(edges[0], edges[-1])  # after the ticks, which would widen the view
+        ax.set_ylim(edges[0], edges[-1])
+        ax.set_xlabel(r"$\theta_{goal}$ (deg)")
+        ax.set_ylabel(r"$\theta_{initial}$ (deg)")
+        for k, (ti, tg) in enumerate(PAPER_CASES):
+            ax.plot(tg, ti, marker="*", markersize=13, markerfacecolor="white",
+                    markeredgecolor="black", linestyle="none",
+                    label="paper's cases" if k == 0 else None)
+    axes[1].legend(loc="upper right", fontsize=8, framealpha=0.8)
+    fig.suptitle(title, fontsize=12)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def _legend(kind: str) -> str:
+    groups = {"done": "success"}
+    from swingup_controller.headless import KINDS
+
+    for outcome in ("rejected", "failed"):
+        for k in KINDS[outcome]:
+            groups[k] = f"{outcome}: {k}"
+    return groups.get(kind, kind)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="sweep", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--step", type=float, default=10.0,
+                        help="grid spacing, deg (must divide 360; default 10)")
+    parser.add_argument("--jobs", type=int, default=default_jobs(),
+                        help="worker processes (default: all cores)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help="output directory (default out/sweep)")
+    parser.add_argument("--estimator", choices=("none", "ekf"), default="none",
+                        help="run Algorithm 1 behind the EKF (default none)")
+    parser.add_argument("--pitch", type=float, default=None,
+                        help="one fixed gripper pitch for every pair, deg (default: chosen "
+                        "per pair, Algorithm 1 line 1)")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"a {QUICK_STEP:g} deg grid (16 pairs), for tests")
+    args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error("--jobs must be >= 1")
+    step = QUICK_STEP if args.quick else args.step
+    angles = grid(step)
+    tasks = [(a, b, args.estimator, args.pitch) for a in angles for b in angles]
+    progress = Progress(len(tasks), "sweep")
+    pitch = "automatic pitch" if args.pitch is None else f"pitch {args.pitch:g} deg"
+    print(f"sweep: {len(tasks)} pairs ({len(angles)} x {len(angles)} every {step:g} deg), "
+          f"friction on, {pitch}, estimator {args.estimator}, {args.jobs} jobs",
+          file=sys.stderr)
+    results, interrupted = parallel_map(run_pair, tasks, args.jobs, progress)
+    progress.close()
+    elapsed = time.monotonic() - progress.start
+    rows = [r for r in results if r is not None]
+    rows.sort(key=lambda r: (r["theta_initial_deg"], r["theta_goal_deg"]))
+    from swingup_controller.headless import FIELDS
+
+    csv_path, png_path = args.out / "sweep.csv", args.out / "sweep.png"
+    write_csv(csv_path, rows, FIELDS)
+    counts = Counter(r["outcome"] for r in rows)
+    kinds = Counter(r["kind"] for r in rows if r["outcome"] != "success")
+    status = f"interrupted: {len(rows)} of {len(tasks)} pairs" if interrupted else (
+        f"{len(rows)} pairs")
+    title = (f"Swing-up regrasp success map: every {step:g} deg, {pitch}, friction on, "
+             f"estimator {args.estimator}\n({status}: {counts['success']} success, "
+             f"{counts['rejected']} rejected, {counts['failed']} failed)")
+    plot(rows, angles, png_path, title)
+    print(f"sweep: {status} in {elapsed:.1f} s: {counts['success']} success, "
+          f"{counts['rejected']} rejected, {counts['failed']} failed", file=sys.stderr)
+    for kind, count in kinds.most_common():
+        print(f"  {count:5d} {_legend(kind)}", file=sys.stderr)
+    print(f"sweep: wrote {csv_path} and {png_path}", file=sys.stderr)
+    return 130 if interrupted else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

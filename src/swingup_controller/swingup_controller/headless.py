@@ -1,0 +1,294 @@
+"""One regrasp headless, on the library: plan, simulate, judge; one row of results.
+
+Pure library (no rclpy): what the supervisor + simulator + controller nodes do for one
+request, in one process, for sweeps and benchmarks (``scripts/sweep``,
+``scripts/robustness``). :func:`run_regrasp` is the entry point:
+
+1. Plan (Algorithm 1 line 1 and the start of the pivot), as the supervisor does:
+   ``request.plan`` with the arm's travel per pitch (``swingup_sim.arm.travel_limits`` on the
+   line of ``arm.default_pivot``, within the simulator's ``singularity_margin``), so the
+   predicted excursion is centred in the arm's horizontal range. The plan uses the bar the
+   *controller* believes in (the model mismatch of the imperfections). A refused request is
+   outcome ``rejected``.
+2. Simulate: :class:`~swingup_sim.simulator.Simulator` with the true bar (friction as in
+   ``sim_cfg``: on by default), seen and driven through
+   :class:`~swingup_sim.imperfections.ImperfectPlant` when an imperfection is on; the
+   controller is ``estimator.make_controller`` (Algorithm 1, behind the EKF if asked), in
+   lockstep through ``rollout.run``.
+3. Judge on the simulator's *true* state: ``success`` is DONE with the bar within
+   ``SUCCESS_ANGLE`` of the goal, slower than ``SUCCESS_RATE``, and no linear slip (as
+   test_ctrl_grid); anything else is ``failed``, with ``kind`` saying why.
+
+Times are sim times; nothing here measures wall-clock time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from collections.abc import Callable
+from typing import Any
+
+from swingup_controller.algorithm import Phase, RegraspGoal
+from swingup_controller.config import ControllerConfig
+from swingup_controller.estimator import make_controller
+from swingup_controller.request import RegraspPlan, RequestError, plan
+from swingup_controller.rollout import run
+from swingup_sim import arm as arm_model
+from swingup_sim.bar import BarParams, wrap_angle
+from swingup_sim.imperfections import Imperfections, ImperfectPlant
+from swingup_sim.simulator import SimConfig, Simulator, WorkspaceError
+
+#: A success ends within this of the goal (rad) ...
+SUCCESS_ANGLE = math.radians(0.5)
+#: ... slower than this (rad/s).
+SUCCESS_RATE = 0.05
+#: Sim time beyond the controller's own timeouts before a run is cut, s.
+EXTRA_TIME_S = 0.5
+OUTCOMES = ("success", "rejected", "failed")
+#: ``kind`` values (why), by outcome, in the order the sweep's legend lists them.
+KINDS = {
+    "success": ("done",),
+    "rejected": ("nothing to regrasp", "no pitch", "travel", "energy gap (23)/(25)",
+                 "goal near upright (24)", "same side (26)", "no breakaway", "would stick",
+                 "model rollout fails", "pitch refused"),
+    "failed": ("no catch (timeout)", "not settled (timeout)", "linear slip", "clamp lost",
+               "workspace", "inaccurate", "lost state", "other"),
+}
+#: The columns of a row, in CSV order.
+FIELDS = (
+    "theta_initial_deg", "theta_goal_deg", "outcome", "kind", "reason", "pitch_deg",
+    "pivot_x_m", "catch_time_s", "peak_pivot_acceleration_m_s2",
+    "peak_realised_acceleration_m_s2", "final_error_deg", "final_theta_dot_rad_s",
+    "linear_slip_steps", "peak_torque_ratio", "sim_time_s", "estimator",
+)
+
+Travel = Callable[[float], tuple[float, float]]
+
+
+@functools.lru_cache(maxsize=8)
+def _geometry(gripper_length: float) -> arm_model.PlanarGeometry:
+    return arm_model.build_arm(BarParams(), gripper_length).geometry
+
+
+def travel_function(sim_cfg: SimConfig) -> Travel:
+    """psi -> (x_min, x_max): the pivot's horizontal range on the simulator's start line
+    (``arm.default_pivot``'s height) within ``singularity_margin``, as the supervisor's."""
+    geo = _geometry(sim_cfg.gripper_length)
+    margin = sim_cfg.singularity_margin
+
+    def travel(psi: float) -> tuple[float, float]:
+        _, z = arm_model.default_pivot(geo, psi)
+        return arm_model.travel_limits(geo, z, psi, margin)
+
+    return travel
+
+
+def _planning_config(cfg: ControllerConfig) -> ControllerConfig:
+    """``cfg`` without the estimator's settings (the plan does not depend on them)."""
+    defaults = ControllerConfig()
+    names = [f.name for f in dataclasses.fields(cfg) if f.name.startswith("estimator")]
+    return dataclasses.replace(cfg, **{n: getattr(defaults, n) for n in names})
+
+
+@functools.lru_cache(maxsize=4096)
+def _plan_cached(theta_o: float, theta_d: float, pitch: float | None, bar: BarParams,
+                 cfg: ControllerConfig, sim_cfg: SimConfig) -> RegraspPlan | str:
+    psi = math.nan if pitch is None else pitch
+    try:
+        return plan(theta_o, theta_d, psi, math.nan, math.nan, math.nan, math.nan, bar,
+                    cfg, travel_function(sim_cfg))
+    except RequestError as exc:
+        return str(exc)
+
+
+def plan_regrasp(theta_o: float, theta_d: float, pitch: float | None, bar: BarParams,
+                 cfg: ControllerConfig, sim_cfg: SimConfig) -> RegraspPlan:
+    """``request.plan`` with the arm's travel (cached per process: sweeps repeat plans).
+
+    ``pitch`` None or NaN: chosen automatically. Raises RequestError with the reason.
+    """
+    psi = None if pitch is None or math.isnan(pitch) else float(pitch)  # NaN is no cache key
+    result = _plan_cached(float(theta_o), float(theta_d), psi, bar, _planning_config(cfg),
+                          sim_cfg)
+    if isinstance(result, str):
+        raise RequestError(result)
+    return result
+
+
+@functools.lru_cache(maxsize=8)
+def _simulator(bar: BarParams, sim_cfg: SimConfig) -> Simulator:
+    """One simulator per (bar, config) and process: building the Pinocchio model costs more
+    than a reset, and every reset starts a clean episode."""
+    return Simulator(bar, sim_cfg)
+
+
+def rejected_kind(reason: str) -> str:
+    """The ``kind`` of a refused request, from its reason: for a fixed pitch, the first
+    check of ``pitch.check_pitch`` that fails (eqs. 23-26 and the added ones)."""
+    checks = (
+        ("nothing to regrasp", "nothing to regrasp"),
+        ("horizontal pivot travel", "travel"),
+        ("expected pivot excursion", "travel"),
+        ("no usable pitch", "no pitch"),
+        ("neither (23) nor (25)", "energy gap (23)/(25)"),
+        ("(24)", "goal near upright (24)"),
+        ("(26) fails", "same side (26)"),
+        ("cannot break the bar free", "no breakaway"),
+        ("could stick short", "would stick"),
+        ("model rollout does not finish", "model rollout fails"),
+    )
+    for needle, kind in checks:
+        if needle in reason:
+            return kind
+    return "pitch refused"
+
+
+def failed_kind(reason: str) -> str:
+    """The ``kind`` of a failed run, from the controller's (or the simulator's) reason."""
+    checks = (
+        ("timeout: no catch", "no catch (timeout)"),
+        ("not finished within", "no catch (timeout)"),
+        ("timeout: not at rest", "not settled (timeout)"),
+        ("linear slip", "linear slip"),
+        ("clamp lost", "clamp lost"),
+        ("slipped during the brake", "clamp lost"),
+        ("workspace", "workspace"),
+        ("singular reach", "workspace"),
+        ("lost state", "lost state"),
+        ("final error", "inaccurate"),
+    )
+    for needle, kind in checks:
+        if needle in reason:
+            return kind
+    return "other"
+
+
+def _row(theta_o: float, theta_d: float, estimator: str, **values: Any) -> dict[str, Any]:
+    row: dict[str, Any] = dict.fromkeys(FIELDS, math.nan)
+    row.update(theta_initial_deg=math.degrees(theta_o), theta_goal_deg=math.degrees(theta_d),
+               reason="", linear_slip_steps=0, estimator=estimator)
+    row.update(values)
+    return row
+
+
+def calibrated(cfg: ControllerConfig, imperfections: Imperfections | None) -> ControllerConfig:
+    """``cfg`` with the EKF told the sensors' specification: the imposed theta noise std
+    (floored at ``cfg``'s), the theta_dot noise std (the rate is then fused; with none
+    imposed ``cfg``'s ``estimator_rate_std`` stays) and the latency. The model mismatch and
+    the actuation imperfections are *not* passed on (the controller does not know them)."""
+    if imperfections is None:
+        return cfg
+    imp = imperfections
+    rate_std = imp.theta_dot_noise_std or cfg.estimator_rate_std
+    return dataclasses.replace(
+        cfg,
+        estimator_theta_std=max(cfg.estimator_theta_std, imp.theta_noise_std),
+        estimator_rate_std=rate_std,
+        estimator_latency_s=imp.latency_s,
+    )
+
+
+def run_regrasp(
+    theta_o: float,
+    theta_d: float,
+    pitch: float | None = None,
+    bar: BarParams | None = None,
+    sim_cfg: SimConfig | None = None,
+    ctrl_cfg: ControllerConfig | None = None,
+    imperfections: Imperfections | None = None,
+    estimator: bool | str | None = False,
+    max_time: float | None = None,
+) -> dict[str, Any]:
+    """One regrasp from ``theta_o`` to ``theta_d`` (rad), headless; returns one row.
+
+    Arguments (SI units, radians):
+
+    - ``pitch``: the gripper pitch psi; None (or NaN) = chosen automatically (Algorithm 1
+      line 1 by ``pitch.select_pitch``, as the supervisor does).
+    - ``bar``: the true bar (default the paper's, ``BarParams()``).
+    - ``sim_cfg``: the simulator (default ``SimConfig()``: friction on, default pivot line;
+      ``torque_limit_scale`` for the URDF torque limits).
+    - ``ctrl_cfg``: the controller (default ``ControllerConfig()``).
+    - ``imperfections``: sensing/actuation imperfections and the controller's model
+      mismatch (default none).
+    - ``estimator``: True or 'ekf' runs Algorithm 1 behind the EKF (``estimator``), False or
+      'none' without it (either overrides ``ctrl_cfg.estimator``); None keeps
+      ``ctrl_cfg.estimator``. The EKF's settings are ``ctrl_cfg``'s (see :func:`calibrated`).
+    - ``max_time``: sim time before the run is cut (default the controller's timeouts +
+      ``EXTRA_TIME_S``).
+
+    Returns a dict with the keys :data:`FIELDS`: angles in degrees, ``outcome`` in
+    :data:`OUTCOMES`, ``kind`` (why, one of :data:`KINDS`), ``reason`` (the planner's or the
+    controller's words), ``pitch_deg``, ``pivot_x_m`` (start), ``catch_time_s`` (from the
+    impact), ``peak_pivot_acceleration_m_s2`` (largest commanded |a|),
+    ``peak_realised_acceleration_m_s2`` (largest |a| the arm realised, per period),
+    ``final_error_deg`` (true theta - theta_d at the end, wrapped), ``final_theta_dot_rad_s``,
+    ``linear_slip_steps``, ``peak_torque_ratio`` (largest peak |joint torque| / URDF limit),
+    ``sim_time_s``, ``estimator``. Values that do not apply are NaN.
+    """
+    bar = bar if bar is not None else BarParams()
+    sim_cfg = sim_cfg if sim_cfg is not None else SimConfig()
+    ctrl_cfg = ctrl_cfg if ctrl_cfg is not None else ControllerConfig()
+    imp = imperfections if imperfections is not None else Imperfections()
+    if estimator is not None:
+        choice = ("ekf" if estimator else "none") if isinstance(estimator, bool) else estimator
+        ctrl_cfg = dataclasses.replace(ctrl_cfg, estimator=choice)
+    ctrl_bar = imp.controller_bar(bar)
+    try:
+        regrasp = plan_regrasp(theta_o, theta_d, pitch, ctrl_bar, ctrl_cfg, sim_cfg)
+    except RequestError as exc:
+        return _row(theta_o, theta_d, ctrl_cfg.estimator, outcome="rejected",
+                    kind=rejected_kind(str(exc)), reason=str(exc),
+                    pitch_deg=math.nan if pitch is None else math.degrees(pitch))
+    common = {"pitch_deg": math.degrees(regrasp.pitch), "pivot_x_m": regrasp.pivot_x}
+    sim = _simulator(bar, sim_cfg)
+    plant = ImperfectPlant(sim, imp) if imp.plant_active else sim
+    try:
+        plant.reset(regrasp.theta_initial, regrasp.pitch, regrasp.theta_goal, regrasp.pivot_x)
+    except ValueError as exc:
+        return _row(theta_o, theta_d, ctrl_cfg.estimator, outcome="failed", kind="other",
+                    reason=f"reset: {exc}", **common)
+    controller = make_controller(ctrl_bar, ctrl_cfg)
+    goal = RegraspGoal(plant.state.episode, regrasp.theta_goal, regrasp.pitch)
+    peak = [0.0]
+
+    def watch(state: Any, _cmd: Any) -> None:
+        peak[0] = max(peak[0], abs(state.pivot_acceleration))
+
+    limit = max_time if max_time is not None else (
+        ctrl_cfg.timeout_s + ctrl_cfg.settle_timeout_s + EXTRA_TIME_S)
+    try:
+        result = run(controller, plant, goal, limit, observer=watch)
+        phase, reason = result.phase, result.reason
+    except WorkspaceError as exc:
+        phase, reason = Phase.ABORTED, f"workspace: {exc}"
+    true = sim.state
+    rec = controller.record
+    error = float(wrap_angle(true.theta - theta_d))
+    values = {
+        **common,
+        "catch_time_s": rec.catch_time,
+        "peak_pivot_acceleration_m_s2": rec.peak_pivot_acceleration,
+        "peak_realised_acceleration_m_s2": peak[0],
+        "final_error_deg": math.degrees(error),
+        "final_theta_dot_rad_s": true.theta_dot,
+        "linear_slip_steps": true.linear_slip_count,
+        "peak_torque_ratio": float(max(sim.stats.torque_ratio)),
+        "sim_time_s": true.t,
+    }
+    if phase == Phase.DONE:
+        bad = (abs(error) > SUCCESS_ANGLE or abs(true.theta_dot) > SUCCESS_RATE
+               or true.linear_slip_count > 0)
+        if not bad:
+            return _row(theta_o, theta_d, ctrl_cfg.estimator, outcome="success", kind="done",
+                        reason="done", **values)
+        reason = (f"final error {math.degrees(error):+.3f} deg, {true.theta_dot:+.3f} rad/s, "
+                  f"{true.linear_slip_count} linear slip steps")
+    return _row(theta_o, theta_d, ctrl_cfg.estimator, outcome="failed",
+                kind=failed_kind(reason), reason=reason, **values)
+
+
+__all__ = ["FIELDS", "KINDS", "OUTCOMES", "calibrated", "plan_regrasp", "run_regrasp",
+           "travel_function"]
