@@ -9,3 +9,5 @@
     compression: zstd             # chunk compression: zstd, lz4 or none
     discovery_period: 0.5         # s (wall): how often new topics are looked for
     max_chunk_interval: 1.0       # s (wall): longest time a chunk stays open (crash safety)
+    queue_depth: 10000            # messages per topic DDS holds for the recorder: 10 s at 1 kHz,
+                                  # so a recorder starved by a loaded machine catches up later

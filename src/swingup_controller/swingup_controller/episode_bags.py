@@ -9,6 +9,7 @@ best-effort for the regrasp: without a recorder the regrasp still runs and the r
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from pathlib import Path
@@ -24,6 +25,9 @@ from swingup_controller.bag.recorder_node import split_request
 
 RECORDER = "/bag_recorder"
 WAIT_S = 5.0
+READY_WAIT_S = 10.0
+#: What an episode bag must hold from its first message on.
+CORE_TOPICS = {"/clock", "/swingup/object_state", "/swingup/command", "/joint_states"}
 
 
 class EpisodeBags:
@@ -37,23 +41,44 @@ class EpisodeBags:
         self._set = node.create_client(SetParameters, f"{RECORDER}/set_parameters",
                                        callback_group=group)
         self._stop = node.create_client(Trigger, f"{RECORDER}/stop", callback_group=group)
+        self._status = node.create_client(Trigger, f"{RECORDER}/status", callback_group=group)
+        self._ready = False
 
-    def start(self, episode: int, plan: Any) -> str:
-        """Start the episode's bag; returns its path, or "" when not recording."""
+    def start(self, number: int, plan: Any) -> str:
+        """Start the bag of regrasp ``number``; returns its path, or "" when not recording."""
         if not self.enabled:
             return ""
-        path = self._path(episode, plan)
+        self._await_subscriptions()
+        path = self._path(number, plan)
         response = self._call(self._set, split_request(str(path)))
         if response is None:
-            self.node.get_logger().warn(f"not recording episode {episode}: no bag_recorder")
+            self.node.get_logger().warn(f"not recording regrasp {number}: no bag_recorder")
             return ""
         result = response.results[0] if response.results else None
         if result is None or not result.successful:
             why = result.reason if result is not None else "no answer"
-            self.node.get_logger().warn(f"not recording episode {episode}: {why}")
+            self.node.get_logger().warn(f"not recording regrasp {number}: {why}")
             return ""
         self._open = True
         return str(path)
+
+    def _await_subscriptions(self) -> None:
+        """Once: wait until the recorder subscribes to the episode's topics (it discovers
+        them periodically), so that the first bag does not miss the first states."""
+        if self._ready:
+            return
+        deadline = time.monotonic() + READY_WAIT_S
+        while time.monotonic() < deadline:
+            status = self._call(self._status, Trigger.Request())
+            subscribed = set(json.loads(status.message).get("subscribed", [])) if status else set()
+            if subscribed >= CORE_TOPICS:
+                time.sleep(0.5)  # and let DDS match the new readers to the publishers
+                self._ready = True
+                return
+            time.sleep(0.1)
+        self.node.get_logger().warn("the bag_recorder has not subscribed to "
+                                    f"{sorted(CORE_TOPICS)} yet; recording anyway")
+        self._ready = True
 
     def stop(self) -> None:
         """Finalise the episode's bag (idempotent)."""
@@ -62,12 +87,12 @@ class EpisodeBags:
             if self._call(self._stop, Trigger.Request()) is None:
                 self.node.get_logger().warn("the bag_recorder did not confirm the stop")
 
-    def _path(self, episode: int, plan: Any) -> Path:
+    def _path(self, number: int, plan: Any) -> Path:
         if self._next_path:
             path, self._next_path = Path(self._next_path), ""
             return path.resolve()
         stamp = time.strftime("%Y%m%d-%H%M%S")
-        name = (f"regrasp_{stamp}_ep{episode:04d}_{_deg(plan.theta_initial)}_to_"
+        name = (f"regrasp_{stamp}_{number:04d}_{_deg(plan.theta_initial)}_to_"
                 f"{_deg(plan.theta_goal)}")
         return (self.bag_dir / name).resolve()
 

@@ -174,6 +174,7 @@ class Supervisor(Node):
         self.sim_cfg = ros_params.declare(self, SimConfig, "sim.")
         self.geometry = arm_model.build_arm(self.bar, self.sim_cfg.gripper_length).geometry
         self._busy = threading.Lock()
+        self._regrasps = 0  # regrasps run by this supervisor (names the episode bags)
         self._episode: Episode | None = None
         self._cancel = threading.Event()
         self._cancel_reason = ""
@@ -290,19 +291,21 @@ class Supervisor(Node):
         log.info(f"regrasp {math.degrees(regrasp.theta_initial):.1f} -> "
                  f"{math.degrees(regrasp.theta_goal):.1f} deg at pitch "
                  f"{math.degrees(regrasp.pitch):.1f} deg ({regrasp.pitch_reason})")
-        reset = self._call(self.reset_client, ResetSim.Request(
-            theta_initial=regrasp.theta_initial, pitch=regrasp.pitch,
-            theta_goal=regrasp.theta_goal, pivot_x=regrasp.pivot_x),
-            "simulator reset (/swingup/sim/reset)")
-        if isinstance(reset, str):
-            return _refusal(reset, phase="ABORTED", pitch=regrasp.pitch)
-        if not reset.success:
-            return _refusal(f"the simulator refused the reset: {reset.message}",
-                            pitch=regrasp.pitch)
-        episode = Episode(reset.episode)
-        self._episode = episode
-        bag_path = self.bags.start(reset.episode, regrasp)
+        # The bag opens before the reset, so that it holds the episode's first state.
+        self._regrasps += 1
+        bag_path = self.bags.start(self._regrasps, regrasp)
         try:
+            reset = self._call(self.reset_client, ResetSim.Request(
+                theta_initial=regrasp.theta_initial, pitch=regrasp.pitch,
+                theta_goal=regrasp.theta_goal, pivot_x=regrasp.pivot_x),
+                "simulator reset (/swingup/sim/reset)")
+            if isinstance(reset, str):
+                return _refusal(reset, phase="ABORTED", pitch=regrasp.pitch, bag=bag_path)
+            if not reset.success:
+                return _refusal(f"the simulator refused the reset: {reset.message}",
+                                pitch=regrasp.pitch, bag=bag_path)
+            episode = Episode(reset.episode)
+            self._episode = episode
             armed = self._call(self.arm_client, ArmController.Request(
                 episode=reset.episode, theta_goal=regrasp.theta_goal, pitch=regrasp.pitch,
                 gain=regrasp.gain, impact=regrasp.impact, tolerance=regrasp.tolerance,

@@ -210,7 +210,11 @@ class SimulatorNode(Node):
         self._pub_joints = pub(JointState, JOINT_TOPIC, qos, event_callbacks=quiet)
         self._pub_markers = pub(MarkerArray, MARKER_TOPIC, qos, event_callbacks=quiet)
         self._pub_ignored = pub(UInt64, IGNORED_TOPIC, latched, event_callbacks=quiet)
-        self.create_subscription(GripperCommand, COMMAND_TOPIC, self._on_command, qos)
+        # A deep command queue: stale or foreign commands arriving in a burst while this
+        # process is descheduled must not push the one real answer out of a keep-last 10.
+        commands = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                              history=HistoryPolicy.KEEP_LAST)
+        self.create_subscription(GripperCommand, COMMAND_TOPIC, self._on_command, commands)
         self.create_service(ResetSim, RESET_SERVICE, self._on_reset)
         self._pub_ignored.publish(UInt64(data=0))
 

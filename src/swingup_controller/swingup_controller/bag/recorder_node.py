@@ -518,6 +518,7 @@ class BagRecorder(Node):
             "dropped": self._dropped,
             "lost": dict(self._lost),
             "skipped_topics": dict(self._skipped),
+            "subscribed": sorted(self._subs),
             "error": self._writer.error,
         }
 

@@ -1,0 +1,111 @@
+"""The bag of a real regrasp (scripts/demo), read by independent readers (issue 5).
+
+rosbags (types from the bag's own schemas, nothing registered here) and mcap + mcap_ros2
+must agree with each other and with metadata.yaml, and the bag must hold every message the
+nodes published for the episode: each simulator step's state exactly once per publication,
+one command answering each step, one /clock tick per state.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from collections import Counter
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import ROOT, private_domain, ros_env
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope="module")
+def demo_bag(tmp_path_factory) -> tuple[Path, dict]:
+    bag = tmp_path_factory.mktemp("demo") / "paper_case_1"
+    done = subprocess.run([str(ROOT / "scripts" / "demo"), "--json", "--bag", str(bag)],
+                          cwd=ROOT, env=ros_env(ROS_DOMAIN_ID=private_domain()),
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    return bag, json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def rosbags_messages(bag: Path) -> dict[str, list]:
+    out: dict[str, list] = {}
+    with AnyReader([bag]) as reader:
+        for connection, timestamp, raw in reader.messages():
+            msg = reader.deserialize(raw, connection.msgtype)
+            out.setdefault(connection.topic, []).append((timestamp, msg))
+    return out
+
+
+def mcap_counts(bag: Path) -> Counter:
+    counts: Counter = Counter()
+    (path,) = bag.glob("*.mcap")
+    with path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        for _schema, channel, _message, _decoded in reader.iter_decoded_messages():
+            counts[channel.topic] += 1
+    return counts
+
+
+def test_independent_readers_agree_with_each_other_and_metadata(demo_bag) -> None:
+    bag, result = demo_bag
+    assert result["success"]
+    by_rosbags = {topic: len(msgs) for topic, msgs in rosbags_messages(bag).items()}
+    by_mcap = mcap_counts(bag)
+    assert by_rosbags == dict(by_mcap)
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap"
+    meta = {t["topic_metadata"]["name"]: t["message_count"]
+            for t in info["topics_with_message_count"]}
+    assert {k: v for k, v in meta.items() if v} == by_rosbags
+    assert info["message_count"] == sum(by_rosbags.values())
+    for topic in ("/swingup/object_state", "/swingup/command", "/clock", "/joint_states",
+                  "/swingup/markers", "/swingup/controller/phase"):
+        assert by_rosbags.get(topic, 0) > 0, topic
+
+
+def test_the_bag_holds_every_step_of_the_episode(demo_bag) -> None:
+    bag, _ = demo_bag
+    msgs = rosbags_messages(bag)
+    states = [m for _, m in msgs["/swingup/object_state"]]
+    commands = [m for _, m in msgs["/swingup/command"]]
+    episode = states[-1].episode
+    steps = [s.step for s in states if s.episode == episode]
+    # Every step from the reset (step 0) to the end, in order; repeats are re-publications
+    # of a held state, never a gap.
+    assert sorted(set(steps)) == list(range(0, max(steps) + 1))
+    assert steps == sorted(steps)
+    answered = {c.step for c in commands if c.episode == episode}
+    assert answered >= set(range(0, max(steps)))  # each step the simulator left was answered
+    # One /clock tick per new state of the episode, with the same stamps (a held state that
+    # is re-published while waiting gets no new tick: sim time stands still).
+    clock = [(m.clock.sec, m.clock.nanosec) for _, m in msgs["/clock"]]
+    stamps = [(s.header.stamp.sec, s.header.stamp.nanosec) for s in states
+              if s.episode == episode]
+    distinct = [t for i, t in enumerate(stamps) if i == 0 or t != stamps[i - 1]]
+    assert clock[-len(distinct):] == distinct
+    assert len(clock) <= len(distinct) + 1
+    # Log times are sim time and never run backwards within the bag.
+    log_times = [t for t, _ in msgs["/swingup/object_state"]]
+    assert log_times == sorted(log_times)
+    assert abs(log_times[-1] * 1e-9 - (stamps[-1][0] + stamps[-1][1] * 1e-9)) < 0.05
+    phases = [json.loads(m.data)["phase"] for _, m in msgs["/swingup/controller/phase"]]
+    assert phases[-1] == "DONE" and "SWING" in phases and "CATCH" in phases
+
+
+def test_bag_cli_on_the_demo_bag(demo_bag, tmp_path: Path) -> None:
+    bag, _ = demo_bag
+    info = subprocess.run([str(ROOT / "scripts" / "bag"), "info", str(bag)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert info.returncode == 0 and "/swingup/object_state" in info.stdout
+    png = tmp_path / "plot.png"
+    plot = subprocess.run([str(ROOT / "scripts" / "bag"), "plot", str(bag), "-o", str(png)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert plot.returncode == 0, plot.stderr
+    assert png.stat().st_size > 20_000
