@@ -377,7 +377,11 @@ class SimulatorNode(Node):
         self._last_t = self._t_offset + state.t
         stamp = _stamp(self._last_t)
         self._clock_msg.clock = stamp
-        self._pub_clock.publish(self._clock_msg)
+        self._pub_clock.publish(self._clock_msg)  # first: sim time before the step's data
+        # The state next: in lockstep the controller works on it (on the other core) while
+        # the joint states and the markers go out, off the step's critical path.
+        self._fill_state(state, stamp)
+        self._pub_state.publish(self._state_msg)
         joints = self._joint_msg
         joints.header.stamp = stamp
         joints.position = list(state.joint_positions)
@@ -386,8 +390,6 @@ class SimulatorNode(Node):
         self._pub_joints.publish(joints)
         if markers:
             self._publish_markers(state, stamp)
-        self._fill_state(state, stamp)
-        self._pub_state.publish(self._state_msg)
         self._last_publish = time.monotonic()
 
     def _fill_state(self, s: SimState, stamp: TimeMsg) -> None:
