@@ -109,16 +109,35 @@ def finalised(bag: str) -> dict:
     return meta["rosbag2_bagfile_information"]
 
 
+def kill_mid_swing(client_node, graph: Graph, watch: Watch, victim: str,
+                   case: tuple[float, float, float]) -> tuple[dict, int]:
+    """Request ``case`` and SIGKILL ``victim`` when the controller reports SWING; returns
+    the regrasp's result and how many kills it took. On a loaded machine the test can see
+    the SWING event only after the regrasp has finished; then the kill came too late to
+    test anything, the victim is restarted and the scenario repeated (at most 3 times)."""
+    both = [client_node, watch.node]
+    for attempt in range(1, 4):
+        seen = len(watch.phases)
+        future = request_async(client_node, *case)
+        assert spin_both(both, lambda s=seen: any(
+            p["phase"] == "SWING" for p in watch.phases[s:]), 60)
+        process(graph, victim if attempt == 1 else f"{victim}_{attempt - 1}"
+                ).proc.send_signal(signal.SIGKILL)
+        assert spin_both(both, future.done, 60), "the supervisor never answered"
+        result = as_dict(future.result())
+        if not result["success"]:
+            return result, attempt
+        graph.start(victim, name=f"{victim}_{attempt}")  # too late: again
+        time.sleep(2.0)
+    pytest.fail("the kill never landed mid-swing in 3 attempts")
+
+
 @pytest.mark.kills
 def test_controller_killed_mid_swing(client_node, graph, watch) -> None:
-    future = request_async(client_node, 80.0, -110.0, 130.0)
-    both = [client_node, watch.node]
-    assert spin_both(both, lambda: watch.phase_seen("SWING"), 60)
-    process(graph, "controller").proc.send_signal(signal.SIGKILL)
+    result, kills = kill_mid_swing(client_node, graph, watch, "controller",
+                                   (80.0, -110.0, 130.0))
     watch.watch_states()
-    assert spin_both(both, future.done, 60), "the supervisor never answered"
-    result = as_dict(future.result())
-    assert not result["success"]
+    both = [client_node, watch.node]
     assert "controller stopped answering" in result["message"], result["message"]
     # The supervisor noticed within 50 ms of sim time (plus one step of reporting slack).
     gap_ms = float(result["message"].split("no command for ")[1].split(" ms")[0])
@@ -132,23 +151,18 @@ def test_controller_killed_mid_swing(client_node, graph, watch) -> None:
     info = finalised(result["bag"])
     assert info["message_count"] > 0
     # A restarted controller serves the next regrasp.
-    graph.start("controller", name="controller_2")
+    graph.start("controller", name=f"controller_{kills}")
     again = regrasp(client_node, 80.0, -110.0, 130.0)
     assert again["success"], again["message"]
 
 
 @pytest.mark.kills
 def test_simulator_killed_mid_swing(client_node, graph, watch) -> None:
-    future = request_async(client_node, -80.0, 110.0, 130.0)
-    both = [client_node, watch.node]
-    assert spin_both(both, lambda: watch.phase_seen("SWING"), 60)
-    process(graph, "simulator").proc.send_signal(signal.SIGKILL)
-    assert spin_both(both, future.done, 60), "the supervisor never answered"
-    result = as_dict(future.result())
-    assert not result["success"]
+    result, kills = kill_mid_swing(client_node, graph, watch, "simulator",
+                                   (-80.0, 110.0, 130.0))
     assert "simulator" in result["message"], result["message"]
     assert finalised(result["bag"])["message_count"] > 0
-    graph.start("simulator", name="simulator_2")
+    graph.start("simulator", name=f"simulator_{kills}")
     again = regrasp(client_node, -80.0, 110.0, 130.0)
     assert again["success"], again["message"]
 

@@ -14,7 +14,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -131,15 +130,6 @@ def run_one(node: str, argv: list[str]) -> int:
         args += ["--ros-args", *files]
     os.execv(args[0], args)
     return 0  # not reached
-
-
-def wait_until(predicate, timeout: float, step: float = 0.05) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(step)
-    return bool(predicate())
 
 
 if __name__ == "__main__":

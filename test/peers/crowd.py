@@ -21,8 +21,10 @@ def main() -> int:
     if not all(c.wait_for_service(timeout_sec=30) for c in clients):
         print(json.dumps({"error": "no supervisor"}))
         return 2
-    # wait_for_service sees the request path; let discovery match the reply path too.
-    end = time.monotonic() + 1.5
+    # wait_for_service sees the request path only; the server must also discover each
+    # client's reply reader, or its answer is dropped (a Fast DDS service-discovery race
+    # that grows with load and with the number of new clients): give discovery time.
+    end = time.monotonic() + 5.0
     while time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
     futures = [c.call_async(build_request(80.0, -110.0, 130.0)) for c in clients]
