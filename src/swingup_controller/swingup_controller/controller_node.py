@@ -24,8 +24,6 @@ import signal
 import sys
 from typing import Any
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
@@ -170,21 +168,9 @@ class ControllerNode(Node):
         return response
 
 
-def main(args: list[str] | None = None) -> None:
-    ros_params.init_or_exit("controller", args)
-    try:
-        node = ControllerNode()
-    except ConfigError as exc:
-        print(f"controller: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    try:
-        spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    """Entry point ``controller``: exits 2 with one line on stderr for a bad parameter."""
+    return ros_params.run_node("controller", ControllerNode, spin=spin, args=args)
 
 
 def spin(node: Node) -> None:
@@ -214,4 +200,4 @@ def spin(node: Node) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

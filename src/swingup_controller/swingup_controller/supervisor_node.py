@@ -23,10 +23,9 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
@@ -42,7 +41,7 @@ from swingup_interfaces.srv import ArmController, Regrasp, ResetSim
 from swingup_sim import arm as arm_model
 from swingup_sim import ros_params
 from swingup_sim.bar import BarParams
-from swingup_sim.params import ConfigError, doc
+from swingup_sim.params import doc, require_positive
 from swingup_sim.simulator import SimConfig
 
 #: Requests a service may hold before it drops any (many clients at the same moment).
@@ -76,10 +75,7 @@ class SupervisorConfig:
                               default=10)
 
     def __post_init__(self) -> None:
-        for name in ("service_wait_wall_s", "stall_wall_s", "settle_margin_s"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value <= 0.0:
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        require_positive(self, "service_wait_wall_s", "stall_wall_s", "settle_margin_s")
         if self.feedback_every < 1:
             raise ValueError(f"feedback_every must be >= 1, got {self.feedback_every}")
 
@@ -423,26 +419,21 @@ def _fill(msg: Any, result: dict[str, Any]) -> Any:
     return msg
 
 
-def main(args: list[str] | None = None) -> None:
-    ros_params.init_or_exit("supervisor", args)
-    try:
-        node = Supervisor()
-    except ConfigError as exc:
-        print(f"supervisor: bad parameter: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        raise SystemExit(2) from None
+def main(args: list[str] | None = None) -> int:
+    """Entry point ``supervisor``: exits 2 with one line on stderr for a bad parameter."""
+    return ros_params.run_node("supervisor", Supervisor, spin=_spin, args=args)
+
+
+def _spin(node: Supervisor) -> None:
+    """Several threads: a regrasp blocks one while the topics and refusals go on."""
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     try:
         executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     finally:
-        node.bags.stop()
+        node.bags.stop()  # finalise an episode bag left open by Ctrl-C
         executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -80,3 +80,32 @@ def init_or_exit(node_name: str, args: list[str] | None = None) -> None:
         reason = str(exc).split(", at ")[0].removeprefix("failed to initialize rcl: ")
         print(f"{node_name}: bad command line or parameter file: {reason}", file=sys.stderr)
         raise SystemExit(2) from None
+
+
+def run_node(name: str, make_node, spin=None, args: list[str] | None = None) -> int:
+    """The whole life of a node process: init, construct, spin, shut down; exit status.
+
+    A bad parameter (:class:`ConfigError` from construction) is one line on stderr and
+    status 2; Ctrl-C and an external shutdown end the spin quietly. ``spin`` defaults to
+    ``rclpy.spin``; a node with its own executor passes its own (it may clean up in it).
+    """
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    init_or_exit(name, args)
+    try:
+        node = make_node()
+    except ConfigError as exc:
+        print(f"{name}: configuration error: {exc}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        (spin or rclpy.spin)(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

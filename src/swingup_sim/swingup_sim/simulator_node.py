@@ -46,12 +46,10 @@ import time
 from dataclasses import dataclass, fields
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import Point
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -425,21 +423,7 @@ class SimulatorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point ``simulator``: exits 2 with one line on stderr for a bad parameter."""
-    ros_params.init_or_exit("simulator", args)
-    try:
-        node = SimulatorNode()
-    except ConfigError as exc:
-        print(f"simulator: configuration error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return ros_params.run_node("simulator", SimulatorNode, args=args)
 
 
 if __name__ == "__main__":
