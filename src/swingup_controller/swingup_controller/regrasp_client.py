@@ -33,23 +33,42 @@ def build_request(theta_from_deg: float, theta_to_deg: float, pitch_deg: float |
         gain=gain, impact=impact, tolerance=tolerance, timeout=timeout)
 
 
+#: A new client's reply reader must be discovered by the server before its first answer:
+#: Fast DDS drops a response to a reader it has not matched yet ("failed to send response
+#: (timeout)"), and wait_for_service sees only the request path. So each node keeps one
+#: client and lets discovery settle this long before the client's first request.
+REPLY_DISCOVERY_S = 1.0
+_clients: dict[int, object] = {}
+
+
+def _client(node: Node):
+    client = _clients.get(id(node))
+    if client is None or client not in list(node.clients):  # a new (or another) node
+        client = node.create_client(Regrasp, SERVICE)
+        _clients[id(node)] = client
+        client.fresh = True
+    return client
+
+
 def call(node: Node, request: Regrasp.Request, wait_service_s: float = 30.0,
          wait_result_s: float = 300.0) -> Regrasp.Response | str:
     """Call the supervisor, spinning ``node``; returns the response or why there was none."""
-    client = node.create_client(Regrasp, SERVICE)
-    try:
-        if not client.wait_for_service(timeout_sec=wait_service_s):
-            return f"no supervisor: {SERVICE} did not appear within {wait_service_s:g} s"
-        future = client.call_async(request)
-        deadline = time.monotonic() + wait_result_s
-        while not future.done() and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        if not future.done():
-            client.remove_pending_request(future)
-            return f"the supervisor did not answer within {wait_result_s:g} s"
-        return future.result()
-    finally:
-        node.destroy_client(client)
+    client = _client(node)
+    if not client.wait_for_service(timeout_sec=wait_service_s):
+        return f"no supervisor: {SERVICE} did not appear within {wait_service_s:g} s"
+    if client.fresh:
+        client.fresh = False
+        settle = time.monotonic() + REPLY_DISCOVERY_S
+        while time.monotonic() < settle:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    future = client.call_async(request)
+    deadline = time.monotonic() + wait_result_s
+    while not future.done() and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    if not future.done():
+        client.remove_pending_request(future)
+        return f"the supervisor did not answer within {wait_result_s:g} s"
+    return future.result()
 
 
 def as_dict(response: Regrasp.Response) -> dict[str, Any]:
