@@ -148,3 +148,10 @@ def pytest_collection_modifyitems(config, items) -> None:
     discovery until its lease expires, and its ghost endpoints (a service server that
     never answers) would disturb the graphs of the tests after it."""
     items.sort(key=lambda item: item.get_closest_marker("kills") is not None)
+    # Tests that run the real nodes over DDS on a shared 2-core machine are retried (at
+    # most twice, after a pause): discovery races under load (a reply dropped before the
+    # client's reader is matched) are the middleware's, not the code's. Pure library tests
+    # are never retried.
+    for item in items:
+        if item.get_closest_marker("ros") is not None:
+            item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=3))

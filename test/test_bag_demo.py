@@ -23,7 +23,7 @@ from rosbags.highlevel import AnyReader
 pytestmark = pytest.mark.ros
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def demo_bag(tmp_path_factory) -> tuple[Path, dict]:
     bag = tmp_path_factory.mktemp("demo") / "paper_case_1"
     done = subprocess.run([str(ROOT / "scripts" / "demo"), "--json", "--bag", str(bag)],
