@@ -12,7 +12,7 @@
    bag recorder or not), one regrasp at a time through ``/swingup/regrasp``: the real-time
    factor from IMPACT to DONE (wall times: the DDS source stamps of the controller's phase
    events), against the round-trip rate of a bare rclpy ping-pong between two processes
-   (ObjectState out, GripperCommand back, reliable, the nodes' SingleThreadedExecutor),
+   (ObjectState out, GripperCommand back, reliable, the nodes' EventsExecutor),
    rounds interleaved. Goals: RTF >= 1 with the recorder, >= 70 % of the ping-pong rate, and
    recording costs at most 10 % of the step rate.
 3. ``latency``: the simulator free-running (``lockstep:=false``): state publication (its DDS
@@ -354,16 +354,18 @@ def node_env(domain: int) -> dict[str, str]:
 class Ros:
     """One rclpy context, node and executor on a domain of this run (in the bench process)."""
 
-    def __init__(self, domain: int, name: str) -> None:
+    def __init__(self, domain: int, name: str, events: bool = False) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.experimental import EventsExecutor
 
         self.domain = domain
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        kind = EventsExecutor if events else SingleThreadedExecutor
+        self.executor = kind(context=self.context)
         self.executor.add_node(self.node)
         self.pollers: list = []  # called between two spins (at least every 10 ms then)
 
@@ -497,12 +499,12 @@ class RosGraph:
 def echo_main() -> int:
     """The ping-pong's echo node (a process of its own) in the controller's role: answer
     each state with a command (header, step, episode copied) and nothing else, spun as the
-    controller node spins (``controller_node.spin``)."""
+    controller node spins (``ros_params.spin_events``)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from swingup_controller.controller_node import spin
     from swingup_interfaces.msg import GripperCommand, ObjectState
+    from swingup_sim.ros_params import spin_events as spin
 
     rclpy.init()
     node = rclpy.create_node("bench_echo")
@@ -524,8 +526,8 @@ def echo_main() -> int:
 class PingPong:
     """A bare rclpy round trip between two processes: the middleware's own rate.
 
-    This side plays the simulator (an ObjectState out, on a SingleThreadedExecutor as
-    ``rclpy.spin`` uses), the echo process the controller (a GripperCommand back).
+    This side plays the simulator (an ObjectState out), the echo process the controller (a
+    GripperCommand back), both on rclpy's EventsExecutor as the two nodes are spun.
     """
 
     def __init__(self, work: Path) -> None:
@@ -538,7 +540,7 @@ class PingPong:
         self.proc = subprocess.Popen([sys.executable, __file__, "--echo"],
                                      env=node_env(self.domain), stdout=self.log,
                                      stderr=subprocess.STDOUT, start_new_session=True)
-        self.ros = Ros(self.domain, "bench_ping")
+        self.ros = Ros(self.domain, "bench_ping", events=True)
         self.msg = ObjectState()
         self.pub = self.ros.node.create_publisher(ObjectState, "/bench/ping", _reliable())
         self.ros.node.create_subscription(GripperCommand, "/bench/pong", self._on_pong,

@@ -13,14 +13,14 @@ the bar, ``bar.*`` (config/bar.yaml), declared with their descriptions. A bad va
 the node with a one-line error and a non-zero exit. Parameters changed at run time are
 validated, and take effect at the next arm. All QoS: reliable, depth 10. The state callback
 is the 1 kHz loop: no logging in it except on a phase change; the node spins on rclpy's
-EventsExecutor (:func:`spin`), several times cheaper per message than ``rclpy.spin``.
+EventsExecutor (:func:`swingup_sim.ros_params.spin_events`), several times cheaper per
+message than ``rclpy.spin``.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import signal
 import sys
 from typing import Any
 
@@ -170,33 +170,8 @@ class ControllerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point ``controller``: exits 2 with one line on stderr for a bad parameter."""
-    return ros_params.run_node("controller", ControllerNode, spin=spin, args=args)
-
-
-def spin(node: Node) -> None:
-    """Spin ``node`` on rclpy's EventsExecutor until shutdown, SIGINT or SIGTERM.
-
-    The 1 kHz loop's cost is mostly the executor's: the SingleThreadedExecutor rebuilds its
-    wait set in Python on every wake-up (all of the node's services, parameter services
-    and QoS event handlers), about twice the CPU per state of the EventsExecutor
-    (``scripts/bench``, docs/performance.md). ``spin_once`` with a timeout, not ``spin``:
-    the latter busy-waits in this rclpy (a core at 80 % while idle). SIGINT and SIGTERM end
-    the loop between two callbacks: rclpy's own handlers raise KeyboardInterrupt wherever
-    the interpreter is, mostly inside a callback at 1 kHz, which the EventsExecutor reports
-    as a FATAL error with a traceback.
-    """
-    from rclpy.experimental import EventsExecutor
-
-    stop: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, _frame: stop.append(signum))
-    executor = EventsExecutor(context=node.context)
-    executor.add_node(node)
-    try:
-        while not stop and node.context.ok():
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        executor.shutdown()
+    return ros_params.run_node("controller", ControllerNode, spin=ros_params.spin_events,
+                               args=args)
 
 
 if __name__ == "__main__":

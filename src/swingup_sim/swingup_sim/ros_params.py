@@ -9,6 +9,8 @@ declaration and when someone sets a parameter at run time.
 from __future__ import annotations
 
 import dataclasses
+import signal
+import threading
 from typing import Any, TypeVar
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -109,3 +111,32 @@ def run_node(name: str, make_node, spin=None, args: list[str] | None = None) -> 
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def spin_events(node: Node, stop: threading.Event | None = None) -> None:
+    """Spin ``node`` on rclpy's EventsExecutor until shutdown, SIGINT, SIGTERM or ``stop``.
+
+    The nodes' 1 kHz loops cost mostly the executor's time: the SingleThreadedExecutor
+    rebuilds its wait set in Python on every wake-up (all of the node's services, parameter
+    services and QoS event handlers), two to three times the CPU per message of the
+    EventsExecutor (``scripts/bench``, docs/performance.md). ``spin_once`` with a timeout,
+    not ``spin``: the latter busy-waits in this rclpy (a core at 80 % while idle).
+
+    From the main thread, SIGINT and SIGTERM end the loop between two callbacks: rclpy's
+    own handlers raise KeyboardInterrupt wherever the interpreter is, mostly inside a
+    callback at 1 kHz, which the EventsExecutor reports as a FATAL error with a traceback.
+    From another thread (no signal handlers there) only shutdown or ``stop`` ends it.
+    """
+    from rclpy.experimental import EventsExecutor
+
+    stop = stop or threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda _signum, _frame: stop.set())
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()

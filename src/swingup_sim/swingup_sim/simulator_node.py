@@ -423,7 +423,8 @@ class SimulatorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point ``simulator``: exits 2 with one line on stderr for a bad parameter."""
-    return ros_params.run_node("simulator", SimulatorNode, args=args)
+    return ros_params.run_node("simulator", SimulatorNode, spin=ros_params.spin_events,
+                               args=args)
 
 
 if __name__ == "__main__":
