@@ -13,4 +13,6 @@
     service_wait_wall_s: 10.0     # s (wall): how long to wait for reset/arm/cancel services
     stall_wall_s: 5.0             # s (wall): no new state or command this long = stalled
     settle_margin_s: 1.0          # s (sim): slack beyond timeout + settle before aborting
+    bag_tail_wall_s: 0.05         # s (wall): no new step this long after the end -> close bag
+    bag_tail_max_wall_s: 2.0      # s (wall): close the episode bag after this at the latest
     feedback_every: 10            # control steps between action feedback messages

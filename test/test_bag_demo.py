@@ -84,13 +84,15 @@ def test_the_bag_holds_every_step_of_the_episode(demo_bag) -> None:
     answered = {c.step for c in commands if c.episode == episode}
     assert answered >= set(range(0, max(steps)))  # each step the simulator left was answered
     # One /clock tick per new state of the episode, with the same stamps (a held state that
-    # is re-published while waiting gets no new tick: sim time stands still).
+    # is re-published while waiting gets no new tick: sim time stands still), from the
+    # reset to the end: the bag closes on a whole step, not between a tick and its state.
     clock = [(m.clock.sec, m.clock.nanosec) for _, m in msgs["/clock"]]
     stamps = [(s.header.stamp.sec, s.header.stamp.nanosec) for s in states
               if s.episode == episode]
     distinct = [t for i, t in enumerate(stamps) if i == 0 or t != stamps[i - 1]]
-    assert clock[-len(distinct):] == distinct
-    assert len(clock) <= len(distinct) + 1
+    assert clock == distinct
+    joints = [(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in msgs["/joint_states"]]
+    assert joints[-len(distinct):] == distinct
     # Log times are sim time and never run backwards within the bag.
     log_times = [t for t, _ in msgs["/swingup/object_state"]]
     assert log_times == sorted(log_times)

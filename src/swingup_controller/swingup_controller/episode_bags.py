@@ -80,6 +80,11 @@ class EpisodeBags:
                                     f"{sorted(CORE_TOPICS)} yet; recording anyway")
         self._ready = True
 
+    @property
+    def recording(self) -> bool:
+        """An episode bag is open."""
+        return self._open
+
     def stop(self) -> None:
         """Finalise the episode's bag (idempotent)."""
         if self._open:

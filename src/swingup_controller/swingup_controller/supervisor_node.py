@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -71,11 +71,16 @@ class SupervisorConfig:
                               "regrasp is aborted as stalled, s", default=5.0)
     settle_margin_s: float = doc("sim time beyond timeout + settle before the supervisor "
                                  "aborts on its own, s", default=1.0)
+    bag_tail_wall_s: float = doc("wall time without a new simulator step after the regrasp "
+                                 "ends before its bag is closed, s", default=0.05)
+    bag_tail_max_wall_s: float = doc("longest wait for that quiet before the bag is closed "
+                                     "anyway, s", default=2.0)
     feedback_every: int = doc("action feedback every this many control steps, 1",
                               default=10)
 
     def __post_init__(self) -> None:
-        require_positive(self, "service_wait_wall_s", "stall_wall_s", "settle_margin_s")
+        require_positive(self, "service_wait_wall_s", "stall_wall_s", "settle_margin_s",
+                         "bag_tail_wall_s", "bag_tail_max_wall_s")
         if self.feedback_every < 1:
             raise ValueError(f"feedback_every must be >= 1, got {self.feedback_every}")
 
@@ -180,18 +185,19 @@ class Supervisor(Node):
         self.get_logger().info("supervisor ready: /swingup/regrasp (service and action)")
 
     def _wire(self) -> None:
+        # The 1 kHz topics go to a node of their own on the EventsExecutor (see _spin): on
+        # this node's MultiThreadedExecutor they cost 0.4-1.2 ms of CPU per step, more than
+        # the simulator, which starved the rest of the graph on 2 cores (docs/performance.md).
+        self.monitor = Node("supervisor_monitor", context=self.context)
         qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        topics = MutuallyExclusiveCallbackGroup()
+        sub = self.monitor.create_subscription
+        sub(ObjectState, "/swingup/object_state", self._on_state, qos)
+        sub(GripperCommand, "/swingup/command", self._on_command, qos)
+        sub(String, "/swingup/controller/phase", self._on_phase,
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
         requests = ReentrantCallbackGroup()
         self.clients_group = ReentrantCallbackGroup()
-        self.create_subscription(ObjectState, "/swingup/object_state", self._on_state, qos,
-                                 callback_group=topics)
-        self.create_subscription(GripperCommand, "/swingup/command", self._on_command, qos,
-                                 callback_group=topics)
-        self.create_subscription(String, "/swingup/controller/phase", self._on_phase,
-                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                            durability=DurabilityPolicy.TRANSIENT_LOCAL),
-                                 callback_group=topics)
         self.reset_client = self.create_client(ResetSim, "/swingup/sim/reset",
                                                callback_group=self.clients_group)
         self.arm_client = self.create_client(ArmController, "/swingup/controller/arm",
@@ -290,6 +296,7 @@ class Supervisor(Node):
         # The bag opens before the reset, so that it holds the episode's first state.
         self._regrasps += 1
         bag_path = self.bags.start(self._regrasps, regrasp)
+        episode: Episode | None = None
         try:
             reset = self._call(self.reset_client, ResetSim.Request(
                 theta_initial=regrasp.theta_initial, pitch=regrasp.pitch,
@@ -313,8 +320,22 @@ class Supervisor(Node):
             episode.armed = True
             why = self._wait(episode, regrasp, feedback)
         finally:
+            if episode is not None and self.bags.recording:
+                self._let_settle(episode)
             self.bags.stop()
         return self._result(episode, regrasp, why, bag_path)
+
+    def _let_settle(self, episode: Episode) -> None:
+        """Wait until the simulator holds (no new step for ``bag_tail_wall_s``), at most
+        ``bag_tail_max_wall_s``, so that the bag ends on a whole step: stopped at once, it
+        could end between a step's /clock tick and its state (the simulator still settles
+        the arm after DONE, and a safe stop runs on by itself)."""
+        quiet, deadline = self.cfg.bag_tail_wall_s, time.monotonic() + self.cfg.bag_tail_max_wall_s
+        while time.monotonic() < deadline:
+            idle = time.monotonic() - episode.last_wall
+            if idle >= quiet:
+                return
+            time.sleep(quiet - idle)
 
     def _call(self, client, request, what: str):
         # Reset and arm are idempotent (same request, same outcome), so a lost answer is
@@ -425,14 +446,22 @@ def main(args: list[str] | None = None) -> int:
 
 
 def _spin(node: Supervisor) -> None:
-    """Several threads: a regrasp blocks one while the topics and refusals go on."""
+    """Several threads for the requests (a regrasp blocks one while refusals go on) and one
+    EventsExecutor thread for the monitor node's 1 kHz topics."""
+    stop = threading.Event()
+    topics = threading.Thread(target=ros_params.spin_events, args=(node.monitor, stop),
+                              name="supervisor_topics", daemon=True)
+    topics.start()
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     try:
         executor.spin()
     finally:
         node.bags.stop()  # finalise an episode bag left open by Ctrl-C
+        stop.set()
+        topics.join(timeout=2.0)
         executor.shutdown()
+        node.monitor.destroy_node()
 
 
 if __name__ == "__main__":
