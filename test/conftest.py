@@ -151,7 +151,8 @@ def pytest_collection_modifyitems(config, items) -> None:
     # Tests that run the real nodes over DDS on a shared 2-core machine are retried (at
     # most twice, after a pause): discovery races under load (a reply dropped before the
     # client's reader is matched) are the middleware's, not the code's. Pure library tests
-    # are never retried.
+    # are never retried. SWINGUP_RERUNS=0 turns the retries off (to see every race).
+    reruns = int(os.environ.get("SWINGUP_RERUNS", "2"))
     for item in items:
-        if item.get_closest_marker("ros") is not None:
-            item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=3))
+        if reruns > 0 and item.get_closest_marker("ros") is not None:
+            item.add_marker(pytest.mark.flaky(reruns=reruns, reruns_delay=3))
