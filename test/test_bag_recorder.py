@@ -171,7 +171,10 @@ def test_sim_time_episodes_split_and_stop(peer: Peer, nodes, tmp_path: Path) -> 
     recorder = nodes(recorder_args(ep1, "use_sim_time:=true", "max_chunk_interval:=0.2"),
                      "recorder", env=recorder_env())
     peer.wait_matched(peer.clock, peer.float, peer.string, peer.joints)
-    assert peer.spin_until(lambda: peer.clock.get_subscription_count() >= 2)  # + TimeSource
+    # One /clock reader: the recorder's own; rclpy's TimeSource one is dropped (a second
+    # 1 kHz delivery per tick for nothing).
+    peer.spin_until(lambda: peer.clock.get_subscription_count() >= 2, timeout=1.0)
+    assert peer.clock.get_subscription_count() == 1
 
     # Before the first /clock tick: held back, then stamped with that tick (not 0).
     early = 5

@@ -125,3 +125,21 @@ def test_the_live_graph_survives_a_stream_of_bad_requests(client_node, tmp_path)
     finally:
         graph.stop()
 
+
+
+RECORDER_BAD = ["batch_period:=abc", "batch_period:=-0.5", "nice:=2.5", "queue_depth:=0",
+                "discovery_period:=0.0", "executor:=fast", "compression:=gzip"]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("override", RECORDER_BAD)
+def test_bad_recorder_parameters_stop_it_with_one_line(override: str, tmp_path: Path) -> None:
+    args = [*command("bag_recorder"), "--ros-args", "-p", override, "-p",
+            f"bag_root:={tmp_path}", "-p", "record_on_start:=true"]
+    done = subprocess.run(args, cwd=ROOT, env=ros_env(), capture_output=True, text=True,
+                          timeout=60)
+    out = done.stdout + done.stderr
+    assert done.returncode == 2, out
+    assert "Traceback" not in out, out
+    last = [line for line in done.stderr.splitlines() if line.strip()][-1]
+    assert last.startswith("bag_recorder:") and override.split(":=")[0] in last, last

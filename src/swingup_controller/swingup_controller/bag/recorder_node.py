@@ -23,8 +23,11 @@ Parameters (all read-only after start-up except ``bag_path``)
     (bytes, 786432 as rosbag2); ``compression`` (``zstd``, ``lz4``, ``none``);
     ``max_chunk_interval`` (s, 1.0: a chunk is put on disk at least this often, which bounds
     what a SIGKILL loses; 0 = only when full); ``executor`` (``events`` or ``single``);
-    ``nice`` (int, 5: niceness added at start-up, so that on a busy machine the lockstep nodes
-    get the CPU first; the queues absorb the lag; 0 keeps the priority).
+    ``nice`` (int, 0: niceness added at start-up, for a machine where the recorder must yield
+    to other work; it does not help the lockstep graph, which measured slightly slower with
+    5 than with 0 in four interleaved A/B runs); ``batch_period``
+    (s, 0.01: the executor takes the waiting messages once per period instead of waking for
+    each one, which costs the recording graph far less CPU per step; 0 = wake per message).
 
 Timestamps
     ``log_time`` is the receive time on the node's time base: sim time under
@@ -86,7 +89,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -344,6 +347,7 @@ class BagRecorder(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._declare_parameters()
+        self._check_numbers()
         self._read_filters()
         self._lower_priority(int(self._param("nice")))
         self._with_info = self._param("executor") != "events"
@@ -362,6 +366,7 @@ class BagRecorder(Node):
         # Sim time as this node last received it on /clock (ns); 0 until the first tick.
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._sim_now = 0
+        self._drop_time_source_subscription()
         self.create_service(Trigger, "~/stop", self._on_stop)
         self.create_service(Trigger, "~/status", self._on_status)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -373,6 +378,21 @@ class BagRecorder(Node):
                 raise BagError(error)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.discover()
+
+    def _drop_time_source_subscription(self) -> None:
+        """Leave /clock to this node's own raw subscription (see the module doc).
+
+        Under ``use_sim_time`` rclpy's TimeSource subscribes to /clock as well, a second
+        reader of a 1 kHz topic in this process that nothing here reads (the node clock is
+        never used: timers run on the steady clock, log times come from ``_on_clock``). Each
+        reader costs the simulator a delivery per tick on the lockstep's critical path, so
+        it is removed; the node's ROS clock then stays at its last value. This reaches into
+        rclpy's ``Node._time_source`` (no public API for it): if that attribute is missing
+        in some rclpy, the subscription simply stays.
+        """
+        source = getattr(self, "_time_source", None)
+        if self._sim_time and source is not None and hasattr(source, "detach_node"):
+            source.detach_node()
 
     # -- parameters
 
@@ -393,11 +413,27 @@ class BagRecorder(Node):
             ("compression", "zstd"),
             ("max_chunk_interval", 1.0),
             ("executor", "events"),
-            ("nice", 5),
+            ("batch_period", 0.01),
+            ("nice", 0),
         ):
             self.declare_parameter(name, default, fixed)
         for name in ("topics", "topics_exclude"):
             self.declare_parameter(name, Parameter.Type.STRING_ARRAY, fixed)
+
+    def _check_numbers(self) -> None:
+        """Refuse numeric parameters that would break the node later, with one line."""
+        limits = {  # name: (lowest, highest), inclusive
+            "discovery_period": (1e-3, 3600.0), "batch_period": (0.0, 1.0),
+            "queue_depth": (1, 1_000_000), "max_queue": (1, 100_000_000),
+            "chunk_size": (1, 2**31), "max_chunk_interval": (0.0, 3600.0), "nice": (0, 19),
+        }
+        for name, (low, high) in limits.items():
+            value = self._param(name)
+            if not low <= value <= high:
+                raise BagError(f"parameter {name} = {value} is outside [{low}, {high}]")
+        executor = self._param("executor")
+        if executor not in ("events", "single"):
+            raise BagError(f"parameter executor = {executor!r}: use 'events' or 'single'")
 
     def _lower_priority(self, increment: int) -> None:
         """Be nicer to the CPU than the lockstep nodes: the recorder is not on their path.
@@ -707,16 +743,23 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = BagRecorder()
-    except BagError as err:
+    except (BagError, ParameterException) as err:  # a bad value or a wrongly typed one
         print(f"{NODE_NAME}: {err}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     executor = _make_executor(str(node.get_parameter("executor").value))
     executor.add_node(node)
-    idle = Future()  # never done: each call below spins for 0.1 s inside the executor
+    idle = Future()  # never done: each call below spins inside the executor, then returns
+    batch = float(node.get_parameter("batch_period").value)
     try:
         while not stop.is_set():
-            executor.spin_until_future_complete(idle, timeout_sec=0.1)
+            if batch > 0.0:
+                # Messages wait in the DDS reader queues (queue_depth deep) and are taken in
+                # one go: one wake-up of this process per period instead of one per message.
+                stop.wait(batch)
+                executor.spin_until_future_complete(idle, timeout_sec=0.0)
+            else:
+                executor.spin_until_future_complete(idle, timeout_sec=0.1)
     except ExternalShutdownException:
         pass
     finally:
