@@ -26,7 +26,7 @@
     real_time_factor: 1.0         # free-running mode (lockstep false): sim s per wall s
     command_timeout: 0.5          # s (wall), no valid command while moving -> safe stop
     republish_period: 0.1         # s (wall), re-publish the waiting state this often
-    marker_decimation: 10         # publish /swingup/markers every this many steps
+    marker_decimation: 33         # publish /swingup/markers every this many steps (30 Hz)
     initial_theta: 1.3962634015954636         # rad (80 deg), first episode's bar angle
     initial_pitch: 2.2689280275926285         # rad (130 deg), first episode's gripper pitch
     initial_theta_goal: -1.9198621771937625   # rad (-110 deg), first episode's goal (paper V)
