@@ -127,6 +127,7 @@ def spin_events(node: Node, stop: threading.Event | None = None) -> None:
     callback at 1 kHz, which the EventsExecutor reports as a FATAL error with a traceback.
     From another thread (no signal handlers there) only shutdown or ``stop`` ends it.
     """
+    from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
 
     stop = stop or threading.Event()
@@ -138,5 +139,7 @@ def spin_events(node: Node, stop: threading.Event | None = None) -> None:
     try:
         while not stop.is_set() and node.context.ok():
             executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
+        pass  # the context was shut down (Ctrl-C in the main thread): the loop's normal end
     finally:
         executor.shutdown()
