@@ -11,3 +11,6 @@
     max_chunk_interval: 1.0       # s (wall): longest time a chunk stays open (crash safety)
     queue_depth: 10000            # messages per topic DDS holds for the recorder: 10 s at 1 kHz,
                                   # so a recorder starved by a loaded machine catches up later
+    batch_period: 0.01            # s (wall): take the queued messages this often, not one
+                                  # wake-up per message (0 = wake for each message)
+    nice: 0                       # niceness added at start-up (0..19); 5 measured slower here

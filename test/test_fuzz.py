@@ -143,3 +143,18 @@ def test_bad_recorder_parameters_stop_it_with_one_line(override: str, tmp_path: 
     assert "Traceback" not in out, out
     last = [line for line in done.stderr.splitlines() if line.strip()][-1]
     assert last.startswith("bag_recorder:") and override.split(":=")[0] in last, last
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("node, override", [
+    ("simulator", "bar.mass:=heavy"), ("controller", "controller.gain:=abc"),
+    ("supervisor", "stall_wall_s:=long")])
+def test_a_wrongly_typed_command_line_value_is_not_dropped(node, override) -> None:
+    """rcl silently drops a -p value whose type differs from the parameter file's; the
+    node must say so instead of running with the file's value."""
+    args = [*command(node), "--ros-args", "-p", override]
+    done = subprocess.run(args, cwd=ROOT, env=ros_env(), capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 2, done.stdout + done.stderr
+    last = [line for line in done.stderr.splitlines() if line.strip()][-1]
+    assert last.startswith(f"{node}:") and override.split(":=")[0] in last, last

@@ -98,6 +98,9 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
+from swingup_sim.params import ConfigError
+from swingup_sim.ros_params import check_overrides_applied
+
 from .writer import (
     ROSBAG2_CHUNK_SIZE,
     BagError,
@@ -344,9 +347,13 @@ def _summary(path: Path, stats: BagStats) -> dict[str, Any]:
 class BagRecorder(Node):
     """The recorder node; see the module docstring for parameters and services."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, argv: list[str] | None = None, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._declare_parameters()
+        try:
+            check_overrides_applied(self, argv if argv is not None else sys.argv)
+        except ConfigError as err:
+            raise BagError(str(err)) from None
         self._check_numbers()
         self._read_filters()
         self._lower_priority(int(self._param("nice")))
@@ -742,7 +749,7 @@ def main(args: list[str] | None = None) -> int:
     # rclpy's own handlers would shut the context down under our feet; we finalise first.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
-        node = BagRecorder()
+        node = BagRecorder(argv=args if args is not None else sys.argv)
     except (BagError, ParameterException) as err:  # a bad value or a wrongly typed one
         print(f"{NODE_NAME}: {err}", file=sys.stderr)
         rclpy.try_shutdown()
