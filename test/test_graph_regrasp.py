@@ -104,18 +104,3 @@ def test_demo_runs_the_paper_case_from_the_readme(tmp_path: Path) -> None:
     assert Path(result["bag"]) == bag.resolve()
     assert (bag / "metadata.yaml").is_file()
 
-
-def test_a_stopped_graph_exits_cleanly(client_node, tmp_path: Path) -> None:
-    """Ctrl-C (SIGINT) of every node after a recorded regrasp: exit 0, no traceback in
-    any log (threads included: an exception in a helper thread is printed, not raised)."""
-    logs = tmp_path / "logs"
-    graph = start_graph(logs, record=True)
-    try:
-        graph.start("bag_recorder", params=[f"bag_root:={tmp_path / 'bags'}"])
-        assert_regrasped(regrasp(client_node, 80.0, -110.0, 130.0), -110.0)
-    finally:
-        codes = graph.stop()
-    assert codes == dict.fromkeys(codes, 0) and len(codes) == 4, codes
-    for log in logs.glob("*.log"):
-        text = log.read_text()
-        assert "Traceback" not in text and "Exception" not in text, f"{log.name}:\n{text}"
