@@ -97,14 +97,19 @@ def test_bad_parameter_files_stop_a_node_with_one_line(node, case, tmp_path: Pat
     path = tmp_path / "bad.yaml"
     if BAD_FILES[case] is not None:
         path.write_text(BAD_FILES[case])
-    args = [*command(node), "--params-file", str(path)]
-    done = subprocess.run(args, cwd=ROOT, env=ros_env(), capture_output=True, text=True,
-                          timeout=60)
+    assert_stops_with_one_line(node, ["--params-file", str(path)])
+
+
+def assert_stops_with_one_line(node: str, extra: list[str], naming: str = "") -> None:
+    """The node exits with status 2 and a last stderr line "<node>: ..." that names
+    ``naming``; no traceback anywhere."""
+    done = subprocess.run([*command(node), *extra], cwd=ROOT, env=ros_env(),
+                          capture_output=True, text=True, timeout=60)
     out = done.stdout + done.stderr
     assert done.returncode == 2, out
     assert "Traceback" not in out, out
     last = [line for line in done.stderr.splitlines() if line.strip()][-1]
-    assert last.startswith(f"{node}:"), last
+    assert last.startswith(f"{node}:") and naming in last, last
 
 
 @pytest.mark.ros
@@ -126,7 +131,6 @@ def test_the_live_graph_survives_a_stream_of_bad_requests(client_node, tmp_path)
         graph.stop()
 
 
-
 RECORDER_BAD = ["batch_period:=abc", "batch_period:=-0.5", "nice:=2.5", "queue_depth:=0",
                 "discovery_period:=0.0", "executor:=fast", "compression:=gzip"]
 
@@ -134,15 +138,9 @@ RECORDER_BAD = ["batch_period:=abc", "batch_period:=-0.5", "nice:=2.5", "queue_d
 @pytest.mark.ros
 @pytest.mark.parametrize("override", RECORDER_BAD)
 def test_bad_recorder_parameters_stop_it_with_one_line(override: str, tmp_path: Path) -> None:
-    args = [*command("bag_recorder"), "--ros-args", "-p", override, "-p",
-            f"bag_root:={tmp_path}", "-p", "record_on_start:=true"]
-    done = subprocess.run(args, cwd=ROOT, env=ros_env(), capture_output=True, text=True,
-                          timeout=60)
-    out = done.stdout + done.stderr
-    assert done.returncode == 2, out
-    assert "Traceback" not in out, out
-    last = [line for line in done.stderr.splitlines() if line.strip()][-1]
-    assert last.startswith("bag_recorder:") and override.split(":=")[0] in last, last
+    assert_stops_with_one_line("bag_recorder", [
+        "--ros-args", "-p", override, "-p", f"bag_root:={tmp_path}", "-p",
+        "record_on_start:=true"], naming=override.split(":=")[0])
 
 
 @pytest.mark.ros
@@ -152,9 +150,5 @@ def test_bad_recorder_parameters_stop_it_with_one_line(override: str, tmp_path: 
 def test_a_wrongly_typed_command_line_value_is_not_dropped(node, override) -> None:
     """rcl silently drops a -p value whose type differs from the parameter file's; the
     node must say so instead of running with the file's value."""
-    args = [*command(node), "--ros-args", "-p", override]
-    done = subprocess.run(args, cwd=ROOT, env=ros_env(), capture_output=True, text=True,
-                          timeout=60)
-    assert done.returncode == 2, done.stdout + done.stderr
-    last = [line for line in done.stderr.splitlines() if line.strip()][-1]
-    assert last.startswith(f"{node}:") and override.split(":=")[0] in last, last
+    assert_stops_with_one_line(node, ["--ros-args", "-p", override],
+                               naming=override.split(":=")[0])
