@@ -234,3 +234,25 @@ def test_twenty_clients_at_once_one_is_accepted(tmp_path: Path) -> None:
     assert len(refused) == 19
     assert all("busy" in r["message"] for r in refused)
     assert math.isfinite(accepted[0]["catch_time_s"])
+
+
+def test_a_workspace_fault_aborts_at_once_with_its_reason(client_node, tmp_path: Path) -> None:
+    """The simulator refuses a step at the edge of the arm's workspace (here its gripper is
+    0.2 m long where the supervisor placed the swing for 0.1 m): the supervisor answers with
+    the simulator's reason as soon as it is published, not after ``stall_wall_s`` (5 s) of
+    silence."""
+    graph = Graph(log_dir=tmp_path / "logs", env=ros_env())
+    try:
+        graph.start("simulator", params=["sim.gripper_length:=0.2"])
+        graph.start("controller")
+        graph.start("supervisor", params=["record_episodes:=false"])
+        t0 = time.monotonic()
+        result = regrasp(client_node, 80.0, -110.0, 130.0)
+        waited = time.monotonic() - t0
+        assert all(p.alive() for p in graph.processes), "a node died"
+    finally:
+        graph.stop()
+    assert not result["success"] and result["final_phase"] == "ABORTED", result
+    assert "the simulator stopped" in result["message"], result["message"]
+    assert "singular reach" in result["message"], result["message"]
+    assert waited < 5.0, f"answered after {waited:.1f} s: the stall guard, not the fault"

@@ -113,6 +113,7 @@ class Episode:
         self.steps = 0
         self.armed = False  # set once the controller accepted this episode's goal
         self.reason = ""  # the controller's reason, from /swingup/controller/phase
+        self.fault = ""  # the simulator's reason it stopped, from /swingup/sim/fault
         self.last_command_t = math.inf  # sim stamp of the latest command's state
         self._last_cmd_step = -1
         self._ran = False  # an active phase was seen
@@ -193,9 +194,10 @@ class Supervisor(Node):
         sub = self.monitor.create_subscription
         sub(ObjectState, "/swingup/object_state", self._on_state, qos)
         sub(GripperCommand, "/swingup/command", self._on_command, qos)
-        sub(String, "/swingup/controller/phase", self._on_phase,
-            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        sub(String, "/swingup/controller/phase", self._on_phase, latched)
+        sub(String, "/swingup/sim/fault", self._on_fault, latched)
         requests = ReentrantCallbackGroup()
         self.clients_group = ReentrantCallbackGroup()
         self.reset_client = self.create_client(ResetSim, "/swingup/sim/reset",
@@ -231,6 +233,17 @@ class Supervisor(Node):
             return
         if episode is not None and event.get("episode") == episode.episode:
             episode.on_event(event)
+
+    def _on_fault(self, msg: String) -> None:
+        """The simulator could not go on (the pivot at the workspace edge): abort at once
+        with its reason rather than waiting ``stall_wall_s`` for a state that never comes."""
+        episode = self._episode
+        try:
+            fault = json.loads(msg.data)
+        except ValueError:
+            return
+        if episode is not None and fault.get("episode") == episode.episode:
+            episode.fault = str(fault.get("reason") or "unknown fault")
 
     def _on_command(self, msg: GripperCommand) -> None:
         episode = self._episode
@@ -349,6 +362,8 @@ class Supervisor(Node):
         t0: float | None = None
         last_fb = -1
         while not episode.finished.wait(0.02):
+            if episode.fault:
+                return self._abort(f"the simulator stopped: {episode.fault}")
             state = episode.last_state
             if state is not None:
                 t0 = _stamp(state) if t0 is None else t0

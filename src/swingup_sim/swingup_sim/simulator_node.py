@@ -14,7 +14,8 @@ Interfaces (reliable QoS, keep-last 10):
   (the 3 arm joints and ``bar_joint``; effort = arm torques and the jaws' friction torque),
   ``/swingup/markers`` (arm links, gripper, bar; every ``marker_decimation`` steps) and
   ``/swingup/sim/ignored_commands`` (std_msgs/UInt64, transient-local: how many commands
-  were ignored so far);
+  were ignored so far) and ``/swingup/sim/fault`` (std_msgs/String, transient-local: JSON
+  ``{"episode", "step", "reason"}`` when a step failed, e.g. at the workspace edge);
 - subscribes ``/swingup/command`` (GripperCommand);
 - serves ``/swingup/sim/reset`` (ResetSim): a new episode.
 
@@ -34,12 +35,13 @@ arm or bar is not at rest), the node puts the simulator in its safe state
 pivot braked to rest) and steps it itself in real time, publishing every state, until the
 arm is at rest; then it keeps re-publishing. Commands are ignored until the next reset.
 The fault-handling work builds on this. If the pivot reaches the edge of the arm's
-workspace the simulator refuses to continue; the node logs it and keeps re-publishing the
-last state until a reset.
+workspace the simulator refuses to continue; the node logs it, publishes the reason on
+``/swingup/sim/fault`` and keeps re-publishing the last state until a reset.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -54,7 +56,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import UInt64
+from std_msgs.msg import String, UInt64
 from visualization_msgs.msg import Marker, MarkerArray
 
 from swingup_interfaces.msg import GripperCommand, ObjectState
@@ -74,6 +76,7 @@ MARKER_TOPIC = "/swingup/markers"
 JOINT_TOPIC = "/joint_states"
 CLOCK_TOPIC = "/clock"
 IGNORED_TOPIC = "/swingup/sim/ignored_commands"
+FAULT_TOPIC = "/swingup/sim/fault"
 FRAME = "world"
 #: Phases of a regrasp in motion (GripperCommand): the watchdog guards these.
 ACTIVE_PHASES = frozenset(
@@ -210,6 +213,7 @@ class SimulatorNode(Node):
         self._pub_joints = pub(JointState, JOINT_TOPIC, qos, event_callbacks=quiet)
         self._pub_markers = pub(MarkerArray, MARKER_TOPIC, qos, event_callbacks=quiet)
         self._pub_ignored = pub(UInt64, IGNORED_TOPIC, latched, event_callbacks=quiet)
+        self._pub_fault = pub(String, FAULT_TOPIC, latched, event_callbacks=quiet)
         # A deep command queue: stale or foreign commands arriving in a burst while this
         # process is descheduled must not push the one real answer out of a keep-last 10.
         commands = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
@@ -369,6 +373,9 @@ class SimulatorNode(Node):
         except WorkspaceError as exc:
             self._faulted = True
             self.get_logger().error(f"{exc}; holding the last state until a reset")
+            state = self.sim.state
+            self._pub_fault.publish(String(data=json.dumps(
+                {"episode": state.episode, "step": state.step, "reason": str(exc)})))
             return False
         self._publish(state, markers=state.step % self.node_cfg.marker_decimation == 0)
         return True
