@@ -156,7 +156,6 @@ class SimulatorNode(Node):
         self._last_valid = self._last_publish = time.monotonic()
         self._faulted = False
         self._run_timer = None
-        self._pending: tuple[SimState, TimeMsg, bool] | None = None  # see _publish
         self._draw_data = self.sim.arm.model.createData()
         self._make_interfaces()
         self._make_messages()
@@ -257,7 +256,6 @@ class SimulatorNode(Node):
     # ------------------------------------------------------------------ callbacks
 
     def _on_command(self, msg: GripperCommand) -> None:
-        self._flush()
         state = self.sim.state
         stale = msg.episode != state.episode or (
             self.node_cfg.lockstep and msg.step != state.step
@@ -321,7 +319,6 @@ class SimulatorNode(Node):
 
     def _on_tick(self) -> None:
         """Watchdog (safe stop) and re-publishing while waiting for a command."""
-        self._flush()
         now = time.monotonic()
         n = self.node_cfg
         waited = now - self._last_valid
@@ -383,32 +380,16 @@ class SimulatorNode(Node):
     # ------------------------------------------------------------------ publishing
 
     def _publish(self, state: SimState, markers: bool) -> None:
-        """Publish a step: /clock, then the state; its joint states and markers follow later.
-
-        /clock goes first so that sim time has reached the step before its data arrive. The
-        joint states and markers (read by the bag recorder and viewers, not by the lockstep
-        pair) are held back until the command for this step arrives (:meth:`_flush`), i.e.
-        while the controller is idle: published right after the state, their deliveries
-        competed with the controller's work for the 2 cores, about 7 % of the recorded
-        graph's step rate each (docs/performance.md). They always go out before the next
-        step's /clock, so a bag still has each step's messages together.
-        """
-        self._flush()
         self._last_t = self._t_offset + state.t
         stamp = _stamp(self._last_t)
         self._clock_msg.clock = stamp
-        self._pub_clock.publish(self._clock_msg)
+        self._pub_clock.publish(self._clock_msg)  # first: sim time before the step's data
+        # The state next: in lockstep the controller works on it (on the other core) while
+        # the joint states and the markers go out. (Holding those two back until the
+        # command arrived measured 9-14 % slower with the recorder in two of three A/B
+        # runs: their deliveries then sit on the step's critical path.)
         self._fill_state(state, stamp)
         self._pub_state.publish(self._state_msg)
-        self._pending = (state, stamp, markers)
-        self._last_publish = time.monotonic()
-
-    def _flush(self) -> None:
-        """Publish the held-back joint states and markers of the latest step, if any."""
-        pending, self._pending = self._pending, None
-        if pending is None:
-            return
-        state, stamp, markers = pending
         joints = self._joint_msg
         joints.header.stamp = stamp
         joints.position = list(state.joint_positions)
@@ -417,6 +398,7 @@ class SimulatorNode(Node):
         self._pub_joints.publish(joints)
         if markers:
             self._publish_markers(state, stamp)
+        self._last_publish = time.monotonic()
 
     def _fill_state(self, s: SimState, stamp: TimeMsg) -> None:
         m = self._state_msg
