@@ -11,14 +11,17 @@ from swingup_controller.regrasp_client import as_dict, build_request, call
 
 
 def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
-                env: dict | None = None) -> Graph:
-    """The graph without the recorder. One graph per domain at a time: two would talk."""
+                env: dict | None = None, bag_dir: Path | None = None) -> Graph:
+    """The graph without the recorder. One graph per domain at a time: two would talk.
+    ``record``: the supervisor asks a recorder for episode bags, under ``bag_dir`` (the
+    test's, never the checkout's ``bags/``)."""
     graph = Graph(log_dir=log_dir, env=env or ros_env())
     try:
         graph.start("simulator", params=[f"sim.friction_enabled:={str(friction).lower()}"])
         # Without friction the paper's bare law: the compensation and the bleed need it.
         graph.start("controller", params=[] if friction else ["controller.law:=paper"])
-        graph.start("supervisor", params=[f"record_episodes:={str(record).lower()}"])
+        bags = [f"bag_dir:={bag_dir or log_dir / 'bags'}"]
+        graph.start("supervisor", params=[f"record_episodes:={str(record).lower()}", *bags])
     except BaseException:
         graph.stop()  # never leave half a graph running in the test domain
         raise

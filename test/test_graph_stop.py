@@ -18,12 +18,12 @@ def test_a_stopped_graph_exits_cleanly(client_node, tmp_path: Path) -> None:
     """SIGINT to every node after a recorded regrasp: exit 0, no traceback in any log
     (threads included: an exception in a helper thread is printed, not raised)."""
     logs = tmp_path / "logs"
-    graph = start_graph(logs, record=True)
+    graph = start_graph(logs, record=True, bag_dir=tmp_path / "bags")
     try:
         graph.start("bag_recorder", params=[f"bag_root:={tmp_path / 'bags'}"])
         result = regrasp(client_node, 80.0, -110.0, 130.0)
         assert result["success"], result["message"]
-        assert result["bag"], result
+        assert result["bag"] and Path(result["bag"]).is_relative_to(tmp_path), result
     finally:
         codes = graph.stop()
     assert codes == dict.fromkeys(codes, 0) and len(codes) == 4, codes
