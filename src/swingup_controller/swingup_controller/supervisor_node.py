@@ -224,26 +224,30 @@ class Supervisor(Node):
         if episode is not None and msg.episode == episode.episode:
             episode.on_state(msg)
 
-    def _on_phase(self, msg: String) -> None:
-        """The controller's phase changes: the reason an episode aborted."""
+    def _event_of_this_episode(self, msg: String) -> tuple[Episode, dict] | None:
+        """A JSON event (phase, fault) and the running episode, if it is about that one."""
         episode = self._episode
         try:
             event = json.loads(msg.data)
         except ValueError:
-            return
-        if episode is not None and event.get("episode") == episode.episode:
-            episode.on_event(event)
+            return None
+        if episode is None or not isinstance(event, dict) or \
+                event.get("episode") != episode.episode:
+            return None
+        return episode, event
+
+    def _on_phase(self, msg: String) -> None:
+        """The controller's phase changes: the reason an episode aborted."""
+        found = self._event_of_this_episode(msg)
+        if found is not None:
+            found[0].on_event(found[1])
 
     def _on_fault(self, msg: String) -> None:
         """The simulator could not go on (the pivot at the workspace edge): abort at once
         with its reason rather than waiting ``stall_wall_s`` for a state that never comes."""
-        episode = self._episode
-        try:
-            fault = json.loads(msg.data)
-        except ValueError:
-            return
-        if episode is not None and fault.get("episode") == episode.episode:
-            episode.fault = str(fault.get("reason") or "unknown fault")
+        found = self._event_of_this_episode(msg)
+        if found is not None:
+            found[0].fault = str(found[1].get("reason") or "unknown fault")
 
     def _on_command(self, msg: GripperCommand) -> None:
         episode = self._episode
