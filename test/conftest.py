@@ -8,7 +8,6 @@ before any test calls ``rclpy.init``; node processes started by tests inherit it
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import os
 import signal
 import subprocess
@@ -21,30 +20,15 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts" / "lib"))  # graph.py: how the nodes are started
-_domain_lock = None
-
-
-_extra_locks: list = []
+_private_count = 0
 
 
 def _claim_domain(salt: int = 0) -> int:
-    """Lock the first free domain in 10..99 (Fast DDS allows up to 232)."""
-    global _domain_lock
-    start = 10 + (os.getpid() + salt) % 90
-    for offset in range(90):
-        domain = 10 + (start - 10 + offset) % 90
-        handle = open(f"/tmp/swingup-ros-domain-{domain}.lock", "w")  # noqa: SIM115
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        if _domain_lock is None:
-            _domain_lock = handle  # held until this process exits
-        else:
-            _extra_locks.append(handle)
-        return domain
-    raise RuntimeError("no free ROS_DOMAIN_ID in 10..99 for this test run")
+    """Lock the first free domain in 10..99 (Fast DDS allows up to 232); held until this
+    process exits."""
+    import domains  # scripts/lib
+
+    return domains.claim(10, 90, 10 + (os.getpid() + salt) % 90)
 
 
 if "SWINGUP_TEST_DOMAIN_ID" in os.environ:
@@ -57,7 +41,9 @@ os.environ["PYTHONUNBUFFERED"] = "1"
 
 def private_domain() -> str:
     """Another domain of this run's own, for a graph that must not see the shared one."""
-    return str(_claim_domain(salt=len(_extra_locks) + 1))
+    global _private_count
+    _private_count += 1
+    return str(_claim_domain(salt=_private_count))
 
 
 def ros_env(**extra: str) -> dict[str, str]:

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import fcntl
 import json
 import math
 import multiprocessing as mp
@@ -59,7 +58,6 @@ GOALS = {
     "latency_p99_ms": ("<", 1.0),
     "batch_scaling_2_over_1": (">=", 1.8),
 }
-_locks: list = []
 
 
 def progress(text: str) -> None:
@@ -309,38 +307,11 @@ def bench_batch(rounds: int, jobs: int) -> dict[str, Any]:
 
 
 def claim_domain() -> int:
-    """Lock a free ROS_DOMAIN_ID in 100..199 for this run (held until the process exits).
+    """Lock a free ROS_DOMAIN_ID in 100..199 for this run (held until the process exits):
+    no lock file held (the tests' scheme, :mod:`domains`) and no DDS participant on it."""
+    import domains
 
-    Free: no lock file held (test/conftest.py's scheme) and no DDS participant on it, i.e.
-    no UDP port bound in the domain's RTPS range (7400 + 250 d + 0..249), for a graph that
-    was started without taking the lock.
-    """
-    busy = _bound_udp_ports()
-    start = 100 + os.getpid() % 100
-    for offset in range(100):
-        domain = 100 + (start - 100 + offset) % 100
-        base = 7400 + 250 * domain
-        if any(base <= port < base + 250 for port in busy):
-            continue
-        handle = open(f"/tmp/swingup-ros-domain-{domain}.lock", "w")  # noqa: SIM115
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        _locks.append(handle)
-        return domain
-    raise RuntimeError("no free ROS_DOMAIN_ID in 100..199")
-
-
-def _bound_udp_ports() -> set[int]:
-    ports: set[int] = set()
-    for table in ("/proc/net/udp", "/proc/net/udp6"):
-        with contextlib.suppress(OSError):
-            for line in Path(table).read_text().splitlines()[1:]:
-                with contextlib.suppress(IndexError, ValueError):
-                    ports.add(int(line.split()[1].rsplit(":", 1)[1], 16))
-    return ports
+    return domains.claim(100, 100, 100 + os.getpid() % 100, skip_bound=True)
 
 
 def node_env(domain: int) -> dict[str, str]:
