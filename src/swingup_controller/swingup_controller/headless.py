@@ -139,10 +139,7 @@ def rejected_kind(reason: str) -> str:
         ("could stick short", "would stick"),
         ("model rollout does not finish", "model rollout fails"),
     )
-    for needle, kind in checks:
-        if needle in reason:
-            return kind
-    return "pitch refused"
+    return _first_match(reason, checks, "pitch refused")
 
 
 def failed_kind(reason: str) -> str:
@@ -159,10 +156,12 @@ def failed_kind(reason: str) -> str:
         ("lost state", "lost state"),
         ("final error", "inaccurate"),
     )
-    for needle, kind in checks:
-        if needle in reason:
-            return kind
-    return "other"
+    return _first_match(reason, checks, "other")
+
+
+def _first_match(reason: str, checks: tuple[tuple[str, str], ...], default: str) -> str:
+    """The kind of the first (needle, kind) whose needle is in ``reason``, else ``default``."""
+    return next((kind for needle, kind in checks if needle in reason), default)
 
 
 def _row(theta_o: float, theta_d: float, estimator: str, **values: Any) -> dict[str, Any]:
