@@ -7,7 +7,7 @@ from pathlib import Path
 from conftest import ros_env
 from graph import Graph  # scripts/lib, on sys.path via conftest
 
-from swingup_controller.regrasp_client import as_dict, build_request, call
+from swingup_supervisor.regrasp_client import as_dict, build_request, call
 
 
 def start_graph(log_dir: Path, friction: bool = True, record: bool = False,

@@ -17,8 +17,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from test_bag_writer import make_msg, write_sample_bag
 
-from swingup_controller.bag import cli
-from swingup_controller.bag.writer import (
+from mcap_recorder import cli
+from mcap_recorder.writer import (
     MessageDefinitionNotFoundError,
     Rosbag2McapWriter,
     TopicInfo,
@@ -38,7 +38,7 @@ EPISODE = [(0, 50), (1, 20), (2, 300), (3, 30), (4, 60), (5, 40)]
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = f"{SRC}{os.pathsep}{env.get('PYTHONPATH', '')}"
-    return subprocess.run([sys.executable, "-m", "swingup_controller.bag.cli", *args], env=env,
+    return subprocess.run([sys.executable, "-m", "mcap_recorder.cli", *args], env=env,
                           capture_output=True, text=True, timeout=120, check=False)
 
 

@@ -1,7 +1,7 @@
 """bag_recorder as a real process, fed over DDS by this test process; bags read independently.
 
 The test process is a node that publishes /clock and a few std_msgs/sensor_msgs topics. The
-recorder runs as ``python -m swingup_controller.bag.recorder_node``; its bags are read with
+recorder runs as ``python -m mcap_recorder.recorder_node``; its bags are read with
 rosbags (types from the bag) and with mcap + mcap_ros2. Waiting is on the recorder's
 ``~/status`` counts, never on elapsed time.
 """
@@ -33,13 +33,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
-from swingup_controller.bag.recorder_node import split_request
-from swingup_controller.bag.writer import type_hash_from_share
+from mcap_recorder.recorder_node import split_request
+from mcap_recorder.writer import type_hash_from_share
 
 pytestmark = pytest.mark.ros
 
 SRC = ROOT / "src" / "swingup_controller"
-RECORDER = [sys.executable, "-m", "swingup_controller.bag.recorder_node", "--ros-args"]
+RECORDER = [sys.executable, "-m", "mcap_recorder.recorder_node", "--ros-args"]
 QOS = QoSProfile(depth=1000)  # deep enough that the publisher never drops an unacked sample
 T0_NS = 50_000_000_000  # first sim time tick (50 s)
 
@@ -304,7 +304,7 @@ def test_sigkill_leaves_a_bag_readable_to_its_last_chunk(peer: Peer, nodes,
     assert via_mcap == values
 
     result = subprocess.run(
-        [sys.executable, "-m", "swingup_controller.bag.cli", "recover", str(bag)],
+        [sys.executable, "-m", "mcap_recorder.cli", "recover", str(bag)],
         env=recorder_env(), capture_output=True, text=True, timeout=120, check=False)
     assert result.returncode == 0, result.stderr
     assert_finalised(bag)

@@ -25,7 +25,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from swingup_controller.bag.writer import (
+from mcap_recorder.writer import (
     DURATION_INFINITE_NS,
     ROSBAG2_CHUNK_SIZE,
     TIME_MAX_NS,
@@ -356,7 +356,7 @@ def test_unfinalised_bag_reads_up_to_its_last_chunk(tmp_path: Path) -> None:
 
 _KILL_WRITER = """
 import struct, sys
-from swingup_controller.bag.writer import Rosbag2McapWriter, TopicInfo, qos_profile
+from mcap_recorder.writer import Rosbag2McapWriter, TopicInfo, qos_profile
 bag = Rosbag2McapWriter(sys.argv[1], chunk_size=2048)
 bag.add_topic(TopicInfo("/a", "std_msgs/msg/Float64", (qos_profile(),)))
 i = 0

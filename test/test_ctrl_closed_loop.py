@@ -20,8 +20,8 @@ from swingup_controller.config import ControllerConfig
 from swingup_controller.grip import swing_force
 from swingup_controller.impact import goal_direction, impact_acceleration, paper_direction
 from swingup_controller.rollout import ModelPlant, run
-from swingup_sim import arm as arm_model
-from swingup_sim.bar import BarParams, energy, goal_energy, wrap_angle
+from swingup_core import arm as arm_model
+from swingup_core.bar import BarParams, energy, goal_energy, wrap_angle
 from swingup_sim.simulator import SimConfig, Simulator
 
 BAR = BarParams()

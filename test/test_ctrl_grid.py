@@ -14,7 +14,7 @@ from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.pitch import select_pitch
 from swingup_controller.rollout import run
-from swingup_sim.bar import BarParams, wrap_angle
+from swingup_core.bar import BarParams, wrap_angle
 from swingup_sim.simulator import SimConfig, Simulator, WorkspaceError
 
 BAR = BarParams()

@@ -9,7 +9,7 @@ import pytest
 
 from swingup_controller.config import ControllerConfig
 from swingup_controller.pitch import assess, candidates, check_pitch, select_pitch
-from swingup_sim.bar import BarParams, wrap_angle
+from swingup_core.bar import BarParams, wrap_angle
 
 BAR = BarParams()
 CFG = ControllerConfig()

@@ -10,7 +10,7 @@ import pytest
 from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.rollout import ModelPlant, ModelState, run
-from swingup_sim.bar import BarParams, drive_torque
+from swingup_core.bar import BarParams, drive_torque
 
 BAR = BarParams()
 CFG = ControllerConfig()

@@ -19,8 +19,8 @@ from swingup_controller.impact import (
     impact_acceleration,
     paper_direction,
 )
-from swingup_sim.bar import BarParams, drive_torque, energy, energy_rate, goal_energy, wrap_angle
-from swingup_sim.params import ConfigError
+from swingup_core.bar import BarParams, drive_torque, energy, energy_rate, goal_energy, wrap_angle
+from swingup_core.params import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 BAR = BarParams()

@@ -25,9 +25,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String, UInt64
 
-from swingup_controller.regrasp_client import as_dict, build_request
 from swingup_interfaces.msg import GripperCommand, ObjectState
 from swingup_interfaces.srv import Regrasp
+from swingup_supervisor.regrasp_client import as_dict, build_request
 
 pytestmark = pytest.mark.ros
 

@@ -19,8 +19,8 @@ from hypothesis import strategies as st
 
 from swingup_controller.config import ControllerConfig
 from swingup_controller.request import RegraspPlan, RequestError, plan
-from swingup_sim.bar import BarParams
-from swingup_sim.params import ConfigError, build
+from swingup_core.bar import BarParams
+from swingup_core.params import ConfigError, build
 from swingup_sim.simulator import SimConfig
 
 BAR = BarParams()

@@ -16,10 +16,10 @@ import pytest
 from swingup_controller.algorithm import RegraspController
 from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import EstimatingController, PendulumEKF, make_controller
-from swingup_controller.headless import run_regrasp
-from swingup_sim.bar import BarParams
+from swingup_core.bar import BarParams
 from swingup_sim.imperfections import Imperfections, ImperfectPlant
 from swingup_sim.simulator import SimConfig, Simulator
+from swingup_studies.headless import run_regrasp
 
 BAR = BarParams()
 CFG = ControllerConfig()
@@ -151,7 +151,7 @@ def test_clean_regrasps_succeed_behind_the_estimator():
 def test_the_estimator_rescues_a_noisy_rate_and_a_late_sensor():
     """Where the measured state alone fails (noisy theta_dot; 5 ms latency), the EKF (told
     the sensor's specification, headless.calibrated) succeeds."""
-    from swingup_controller.headless import calibrated
+    from swingup_studies.headless import calibrated
 
     for imp in (Imperfections(theta_dot_noise_std=1.0, seed=1),
                 Imperfections(latency_s=5e-3)):

@@ -13,10 +13,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from swingup_controller import headless
 from swingup_controller.config import ControllerConfig
-from swingup_sim.bar import BarParams, energy
-from swingup_sim.friction import Contact
+from swingup_core.bar import BarParams, energy
+from swingup_core.friction import Contact
 from swingup_sim.imperfections import (
     Delay,
     FirstOrderLag,
@@ -27,6 +26,7 @@ from swingup_sim.imperfections import (
     whole_steps,
 )
 from swingup_sim.simulator import SimConfig, SimState, Simulator
+from swingup_studies import headless
 
 BAR = BarParams()
 DT = 1e-3

@@ -1,4 +1,4 @@
-"""The headless worker (swingup_controller.headless) and scripts/sweep, scripts/robustness.
+"""The headless worker (swingup_studies.headless) and scripts/sweep, scripts/robustness.
 
 Pure library (no ROS): the scripts run the library in worker processes. Their quick modes
 are run as a user would, and must write their CSV and PNG; an interrupted sweep keeps what
@@ -11,17 +11,15 @@ import csv
 import math
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from swingup_controller.headless import FIELDS, KINDS, OUTCOMES, run_regrasp
 from swingup_sim.imperfections import Imperfections
+from swingup_studies import sweep
+from swingup_studies.headless import FIELDS, KINDS, OUTCOMES, run_regrasp
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts" / "lib"))
-import sweep  # noqa: E402
 
 D = math.radians
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -8,8 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from swingup_sim import arm as A  # noqa: N812
-from swingup_sim.bar import BarParams
+from swingup_core import arm as A  # noqa: N812
+from swingup_core.bar import BarParams
 
 BAR = BarParams()
 ARM = A.build_arm(BAR, gripper_length=0.1)

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from swingup_sim.bar import BarParams
+from swingup_core.bar import BarParams
+from swingup_core.params import ConfigError
 from swingup_sim.config import default_files, load_config
-from swingup_sim.params import ConfigError
 from swingup_sim.simulator import SimConfig
 
 ROOT = Path(__file__).resolve().parents[1]

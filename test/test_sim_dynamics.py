@@ -18,8 +18,8 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 
-from swingup_sim.bar import BarParams
-from swingup_sim.friction import Contact
+from swingup_core.bar import BarParams
+from swingup_core.friction import Contact
 from swingup_sim.simulator import SimConfig, Simulator, WorkspaceError
 
 BAR = BarParams()

@@ -13,8 +13,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from swingup_sim.bar import BarParams, drive_torque
-from swingup_sim.friction import Contact, joint_friction, stop_at_zero, stop_reversal
+from swingup_core.bar import BarParams, drive_torque
+from swingup_core.friction import Contact, joint_friction, stop_at_zero, stop_reversal
 from swingup_sim.simulator import SimConfig, Simulator
 
 BAR = BarParams()

@@ -228,7 +228,7 @@ def test_bad_parameter_exits_non_zero_with_one_line(override: str, message: str)
 
 
 def test_the_node_settings_in_sim_yaml_are_the_documented_defaults() -> None:
-    from swingup_sim.params import build, load_files
+    from swingup_core.params import build, load_files
     from swingup_sim.simulator_node import NodeConfig
 
     values = load_files([ROOT / "config" / "sim.yaml"], "simulator")

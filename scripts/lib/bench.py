@@ -71,8 +71,8 @@ def _library():
     """What a library regrasp needs: the bar, the configs, a plan of the paper's case."""
     from swingup_controller.config import ControllerConfig
     from swingup_controller.request import plan
-    from swingup_sim import arm as arm_model
-    from swingup_sim.bar import BarParams
+    from swingup_core import arm as arm_model
+    from swingup_core.bar import BarParams
     from swingup_sim.simulator import SimConfig, Simulator
 
     bar, cfg = BarParams(), ControllerConfig()
@@ -102,9 +102,9 @@ def closed_loop(sim, bar, cfg, regrasp, observer=None):
 
 
 def _headless_runner():
-    """``swingup_controller.headless.run_regrasp`` if that module exists (else None)."""
+    """``swingup_studies.headless.run_regrasp`` if that module exists (else None)."""
     try:
-        from swingup_controller.headless import run_regrasp
+        from swingup_studies.headless import run_regrasp
     except ImportError:
         return None
     return run_regrasp
@@ -410,8 +410,8 @@ class RosGraph:
 
     def regrasp(self, case=PAPER_CASE, timeout: float = 120.0) -> dict[str, Any]:
         """One regrasp through the supervisor; its step rate from the phase events."""
-        from swingup_controller.regrasp_client import as_dict, build_request
         from swingup_interfaces.srv import Regrasp
+        from swingup_supervisor.regrasp_client import as_dict, build_request
 
         client = self.ros.node.create_client(Regrasp, "/swingup/regrasp")
         try:
@@ -474,8 +474,8 @@ def echo_main() -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    from swingup_core.ros_params import spin_events as spin
     from swingup_interfaces.msg import GripperCommand, ObjectState
-    from swingup_sim.ros_params import spin_events as spin
 
     rclpy.init()
     node = rclpy.create_node("bench_echo")

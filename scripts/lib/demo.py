@@ -20,7 +20,7 @@ from pathlib import Path
 import rclpy
 from graph import Graph
 
-from swingup_controller.regrasp_client import as_dict, build_request, call, describe
+from swingup_supervisor.regrasp_client import as_dict, build_request, call, describe
 
 PAPER_CASE = (80.0, -110.0, 130.0)
 

@@ -32,9 +32,9 @@ def _params(*names: str) -> list[str]:
 NODES: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "simulator": ("swingup_sim", "simulator", ("bar.yaml", "sim.yaml", "imperfections.yaml")),
     "controller": ("swingup_controller", "controller", ("bar.yaml", "controller.yaml")),
-    "supervisor": ("swingup_controller", "supervisor",
+    "supervisor": ("swingup_supervisor", "supervisor",
                    ("bar.yaml", "sim.yaml", "controller.yaml", "supervisor.yaml")),
-    "bag_recorder": ("swingup_controller", "bag_recorder", ("recorder.yaml",)),
+    "bag_recorder": ("mcap_recorder", "bag_recorder", ("recorder.yaml",)),
 }
 
 

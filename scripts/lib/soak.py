@@ -24,7 +24,7 @@ import psutil
 import rclpy
 from graph import Graph
 
-from swingup_controller.regrasp_client import as_dict, build_request, call
+from swingup_supervisor.regrasp_client import as_dict, build_request, call
 
 CASES = ((80.0, -110.0, 130.0), (-80.0, 110.0, 130.0))
 NODES = ("simulator", "controller", "supervisor", "bag_recorder")

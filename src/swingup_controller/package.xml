@@ -5,23 +5,20 @@
   <version>0.1.0</version>
   <description>
     Swing-up regrasp controller: the energy law (eq. 18, with friction compensation),
-    Algorithm 1 as a state machine, pitch selection, the controller and supervisor nodes,
-    and the episode bag tools.
+    Algorithm 1 as a state machine, pitch selection and the planner's rollout, the state
+    estimator, and the controller node.
   </description>
   <maintainer email="swingup@example.com">swingup</maintainer>
   <license>Apache-2.0</license>
 
   <depend>rclpy</depend>
   <depend>swingup_interfaces</depend>
+  <depend>swingup_core</depend>
   <depend>swingup_sim</depend>
   <depend>std_msgs</depend>
   <depend>std_srvs</depend>
   <depend>python3-numpy</depend>
   <depend>python3-yaml</depend>
-
-  <!-- the bag tools under swingup_controller/bag/ -->
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>mcap</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

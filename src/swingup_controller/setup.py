@@ -11,7 +11,7 @@ HERE = Path(__file__).resolve().parent
 # setuptools wants data_files relative, and resolves them against the working directory,
 # which colcon's --symlink-install sets to its build directory: relative to the cwd.
 CONFIG = [os.path.relpath(HERE.parent.parent / "config" / name, os.getcwd())
-          for name in ("controller.yaml", "supervisor.yaml", "recorder.yaml")
+          for name in ("controller.yaml",)
           if (HERE.parent.parent / "config" / name).is_file()]
 
 setup(
@@ -22,7 +22,6 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", CONFIG),
-        (f"share/{PACKAGE}/launch", ["launch/swingup.launch.py"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -33,8 +32,6 @@ setup(
     entry_points={
         "console_scripts": [
             f"controller = {PACKAGE}.controller_node:main",
-            f"supervisor = {PACKAGE}.supervisor_node:main",
-            f"bag_recorder = {PACKAGE}.bag.recorder_node:main",
         ],
     },
 )

@@ -6,14 +6,15 @@
   <description>
     Simulator of the swing-up regrasp: the pinched bar on a semi-active (friction-only)
     joint, eqs. (3)-(12) of the paper, carried by a UR5 reduced to a planar 3R arm
-    (Pinocchio), and the lockstep `simulator` node. Also the shared bar model and the
-    parameter plumbing used by the controller.
+    (Pinocchio), and the lockstep `simulator` node. The bar, friction and arm models it
+    integrates live in swingup_core, shared with the controller.
   </description>
   <maintainer email="swingup@example.com">swingup</maintainer>
   <license>Apache-2.0</license>
 
   <depend>rclpy</depend>
   <depend>swingup_interfaces</depend>
+  <depend>swingup_core</depend>
   <depend>std_msgs</depend>
   <depend>sensor_msgs</depend>
   <depend>geometry_msgs</depend>

@@ -1,4 +1,4 @@
-"""ament_python package of the swing-up simulator: the bar and arm models and the node.
+"""ament_python package of the swing-up simulator: the coupled dynamics and the node.
 
 The ROS parameter files live at the repository root (``config/``), shared by the packages;
 they are installed into ``share/swingup_sim/config`` from paths relative to this file,

@@ -9,8 +9,8 @@ import time
 
 import rclpy
 
-from swingup_controller.regrasp_client import as_dict, build_request
 from swingup_interfaces.srv import Regrasp
+from swingup_supervisor.regrasp_client import as_dict, build_request
 
 
 def main() -> int:

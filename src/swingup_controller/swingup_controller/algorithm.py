@@ -37,7 +37,7 @@ from swingup_controller import energy_law, grip
 from swingup_controller.config import ControllerConfig
 from swingup_controller.goal import distance_ahead, in_ellipse, wrap
 from swingup_controller.impact import impact_acceleration
-from swingup_sim.bar import BarParams, energy, goal_energy
+from swingup_core.bar import BarParams, energy, goal_energy
 
 #: ObjectState.contact value for a slipping bar.
 SLIP = 1

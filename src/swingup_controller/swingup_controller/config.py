@@ -2,7 +2,7 @@
 
 Pure Python, no rclpy. ``ControllerConfig`` is loaded from ``config/controller.yaml`` (node
 name ``controller``) with :func:`load`, or declared as ROS parameters by the node via
-``swingup_sim.ros_params.declare``; both go through the dataclass validation, so a bad value
+``swingup_core.ros_params.declare``; both go through the dataclass validation, so a bad value
 is refused with the same message everywhere. Every field's doc string carries its unit.
 """
 
@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from swingup_sim.params import (
+from swingup_core.params import (
     ConfigError,
     build,
     doc,
@@ -25,7 +25,7 @@ from swingup_sim.params import (
 PREFIX = "controller."
 #: ``law`` values: the paper's bare eq. (18), or eq. (18) plus friction compensation.
 LAWS = ("compensated", "paper")
-#: ``slip_model`` values, as ``swingup_sim.bar.pivot_reaction(physical=...)``.
+#: ``slip_model`` values, as ``swingup_core.bar.pivot_reaction(physical=...)``.
 SLIP_MODELS = ("physical", "paper")
 #: ``estimator`` values: the measured state as is, or the EKF of ``estimator``.
 ESTIMATORS = ("none", "ekf")
@@ -156,7 +156,7 @@ class ControllerConfig:
 
     @property
     def physical_slip(self) -> bool:
-        """The ``physical`` flag of ``swingup_sim.bar.grip_force``."""
+        """The ``physical`` flag of ``swingup_core.bar.grip_force``."""
         return self.slip_model == "physical"
 
 

@@ -13,7 +13,7 @@ the bar, ``bar.*`` (config/bar.yaml), declared with their descriptions. A bad va
 the node with a one-line error and a non-zero exit. Parameters changed at run time are
 validated, and take effect at the next arm. All QoS: reliable, depth 10. The state callback
 is the 1 kHz loop: no logging in it except on a phase change; the node spins on rclpy's
-EventsExecutor (:func:`swingup_sim.ros_params.spin_events`), several times cheaper per
+EventsExecutor (:func:`swingup_core.ros_params.spin_events`), several times cheaper per
 message than ``rclpy.spin``.
 """
 
@@ -32,12 +32,12 @@ from std_srvs.srv import Trigger
 from swingup_controller.algorithm import Phase, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import make_controller
+from swingup_core import ros_params
+from swingup_core.bar import BarParams
+from swingup_core.params import ConfigError
+from swingup_core.ros_params import declare, guard, read
 from swingup_interfaces.msg import GripperCommand, ObjectState
 from swingup_interfaces.srv import ArmController
-from swingup_sim import ros_params
-from swingup_sim.bar import BarParams
-from swingup_sim.params import ConfigError
-from swingup_sim.ros_params import declare, guard, read
 
 QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                  depth=10)

@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import math
 
-from swingup_sim.bar import BarParams, energy
+from swingup_core.bar import BarParams, energy
 
 
 def clip(value: float, limit: float) -> float:

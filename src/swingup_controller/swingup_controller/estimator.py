@@ -12,7 +12,7 @@ constant (psi_dot = 0, as Algorithm 1 keeps it), plus a disturbance acceleration
 
 driven by the inputs the controller *commanded* for the period: the pivot acceleration a and
 the jaws' friction torque 2 tau predicted from the commanded normal force f_N by the
-friction model of eqs. (4)-(8) (``swingup_sim.friction``: kinetic ``2 nu f_N`` while the bar
+friction model of eqs. (4)-(8) (``swingup_core.friction``: kinetic ``2 nu f_N`` while the bar
 slips, held when the jaws can hold it, with d's torque counted in the drive of eq. 6), with
 the controller's own bar (so a model mismatch is the filter's too). The state is
 x = (phi, phi_dot, d); d is a random walk (intensity ``estimator_disturbance_std``) that
@@ -61,8 +61,8 @@ import numpy as np
 from swingup_controller.algorithm import Command, RegraspController
 from swingup_controller.config import ControllerConfig
 from swingup_controller.goal import wrap
-from swingup_sim.bar import BarParams, energy
-from swingup_sim.friction import joint_friction, stop_reversal
+from swingup_core.bar import BarParams, energy
+from swingup_core.friction import joint_friction, stop_reversal
 from swingup_sim.imperfections import whole_steps
 
 #: Substeps of the mean's propagation per control period (as rollout.ModelPlant).

@@ -21,7 +21,7 @@ import math
 
 
 def wrap(angle: float) -> float:
-    """Wrap to (-pi, pi] like ``swingup_sim.bar.wrap_angle``, for floats only.
+    """Wrap to (-pi, pi] like ``swingup_core.bar.wrap_angle``, for floats only.
 
     The control step wraps several angles at 1 kHz; the numpy version costs microseconds
     per call, this one a fraction.

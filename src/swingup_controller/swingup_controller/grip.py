@@ -1,6 +1,6 @@
 """The gripper's normal force and the arm brake (eq. 11, Algorithm 1 lines 9, 11, 12).
 
-Jaw convention (``swingup_sim.bar``): f_N is the force of *each* jaw; the pair's torsional
+Jaw convention (``swingup_core.bar``): f_N is the force of *each* jaw; the pair's torsional
 capacity is 2 gamma f_N (static) and 2 nu f_N (kinetic).
 
 - Swing (line 9): the least force against linear slip, eq. (11) f_N = ||F|| / mu, through
@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 from swingup_controller.energy_law import clip, sign
-from swingup_sim.bar import BarParams, angular_acceleration, drive_torque, grip_force
+from swingup_core.bar import BarParams, angular_acceleration, drive_torque, grip_force
 
 
 def kinetic_friction(bar: BarParams, normal_force: float, phi_dot: float) -> float:

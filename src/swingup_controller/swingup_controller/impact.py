@@ -16,7 +16,7 @@ m l^2), so the kick must have the sign of -s cos phi_o:
 Departure from the paper's eq. (21): it reads g = +1 for pi/2 < |phi_o| < 3 pi/2 (bar below
 the horizontal) and -1 above, i.e. g_paper = -sgn(cos phi_o), our formula with s = +1: the
 paper's Fig. 3 draws both cases with the goal in the positive direction. With the
-conventions of ``swingup_sim.bar`` (which follow eq. 3 literally) the goal direction can be
+conventions of ``swingup_core.bar`` (which follow eq. 3 literally) the goal direction can be
 either: the paper's second case (theta_o = -80 deg -> 110 deg, psi = 130 deg, s = +1) gets
 the paper's sign, its first case (80 deg -> -110 deg, s = -1) the opposite one. There the
 paper's kick would oppose gravity (net torque -0.008 N m instead of -0.126 N m) and, held
@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 
-from swingup_sim.bar import wrap_angle
+from swingup_core.bar import wrap_angle
 
 
 def from_bottom(phi: float) -> float:

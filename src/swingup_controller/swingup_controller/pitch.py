@@ -49,7 +49,7 @@ from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.impact import impact_acceleration
 from swingup_controller.rollout import ModelPlant, RolloutResult, run
-from swingup_sim.bar import (
+from swingup_core.bar import (
     BarParams,
     angular_acceleration,
     drive_torque,

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 
 from swingup_controller.config import ControllerConfig
 from swingup_controller.pitch import check_pitch, rollout, select_pitch
-from swingup_sim.bar import BarParams
+from swingup_core.bar import BarParams
 
 #: psi -> (x_min, x_max): the horizontal pivot range the arm allows at that pitch, m.
 Travel = Callable[[float], tuple[float, float]]

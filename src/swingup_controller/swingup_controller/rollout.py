@@ -4,7 +4,7 @@ The controller's own prediction model, used by the pitch selection to estimate, 
 regrasp, whether Algorithm 1 reaches the goal and how far the pivot travels (the arm's
 reach). It is *not* the simulator (``swingup_sim.simulator`` integrates the full arm): the
 pivot realises the commanded acceleration exactly and the bar follows eq. (3) (net torque
-``bar.drive_torque``) with the simulator's friction model ``swingup_sim.friction`` (eqs.
+``bar.drive_torque``) with the simulator's friction model ``swingup_core.friction`` (eqs.
 4-8, Karnopp's band; both jaws), integrated with semi-implicit Euler substeps. With
 ``friction=False`` the swing is frictionless (the paper's eq. 15 assumption), but a clamp
 still works: kinetic friction acts only under a clamp-level force, at least m g l / gamma
@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
 from swingup_controller.goal import wrap
-from swingup_sim.bar import BarParams, drive_torque, energy
-from swingup_sim.friction import Contact, joint_friction, stop_reversal
+from swingup_core.bar import BarParams, drive_torque, energy
+from swingup_core.friction import Contact, joint_friction, stop_reversal
 
 
 @dataclass

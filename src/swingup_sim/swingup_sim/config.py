@@ -13,8 +13,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from swingup_sim.bar import BarParams
-from swingup_sim.params import ConfigError, build, load_files
+from swingup_core.bar import BarParams
+from swingup_core.params import ConfigError, build, load_files
 from swingup_sim.simulator import SimConfig
 
 NODE_NAME = "simulator"
@@ -54,7 +54,7 @@ def load_config(
 ) -> tuple[BarParams, SimConfig]:
     """``(BarParams, SimConfig)`` from parameter files (later files override earlier ones).
 
-    Raises :class:`~swingup_sim.params.ConfigError` naming the file, key and reason.
+    Raises :class:`~swingup_core.params.ConfigError` naming the file, key and reason.
     """
     values = load_files(list(paths) if paths is not None else default_files(), node_name)
     bar = build(BarParams, values, BAR_PREFIX, strict=True)

@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from swingup_sim.bar import BarParams, energy
-from swingup_sim.params import doc, require_non_negative
+from swingup_core.bar import BarParams, energy
+from swingup_core.params import doc, require_non_negative
 
 #: Mismatch fields -> the BarParams field they scale.
 MISMATCH_FIELDS = {
@@ -55,7 +55,7 @@ class Imperfections:
     """What the plant and the controller's model get wrong; every field 0 = off (SI units).
 
     Loaded from ``config/imperfections.yaml`` under ``imperfections.`` (simulator node) or
-    built in code (``swingup_controller.headless.run_regrasp``).
+    built in code (``swingup_studies.headless.run_regrasp``).
     """
 
     mass_error: float = doc(

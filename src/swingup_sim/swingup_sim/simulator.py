@@ -1,6 +1,6 @@
 """Headless simulator of the planar UR5 swinging the pinched bar (pure library, no rclpy).
 
-One :class:`Simulator` holds the Pinocchio model of :mod:`swingup_sim.arm` (3 arm joints +
+One :class:`Simulator` holds the Pinocchio model of :mod:`swingup_core.arm` (3 arm joints +
 the passive bar joint) and advances it one control period per :meth:`Simulator.step`, in
 fixed physics substeps. Inputs per control period (held constant over it): the horizontal
 pivot acceleration ``a`` (the paper's eq. 3 input) and the per-jaw normal force ``f_N``.
@@ -26,9 +26,9 @@ Bar row. With the pivot's classical acceleration (ax, az) and the gripper's angu
 acceleration psi_ddot, the bar obeys ``I_p theta_ddot = tau_t + tau`` with the drive torque
 ``tau_t = m l (sin phi (g + az) - cos phi ax) - I_p psi_ddot`` and I_p = I + m l^2; for
 az = psi_ddot = 0 this is eq. (3) exactly (and ``tau_t`` is Karnopp's net torque, eq. 6,
-with the gravity sign of eq. 3, see :func:`swingup_sim.bar.drive_torque`). Since the arm
+with the gravity sign of eq. 3, see :func:`swingup_core.bar.drive_torque`). Since the arm
 realises (ax, az, psi_ddot) exactly, this is the bar row of ``M qdd + h = tau`` of the full
-model; the tests check it against RNEA. Friction is :mod:`swingup_sim.friction`.
+model; the tests check it against RNEA. Friction is :mod:`swingup_core.friction`.
 
 Integrator: leapfrog (Stoermer-Verlet, kick-drift) with the positions kept half a substep
 ahead of the velocities, ``v += dt * qdd(q_half, v); q_half = integrate(q_half, dt * v)``,
@@ -38,11 +38,11 @@ second order and symplectic for the bar on a still pivot, so eq. (12)'s energy s
 drift, only an O((omega dt)^2) ripple; plain semi-implicit Euler would ripple at
 O(omega dt) ~ 5e-4 relative at 0.1 ms.
 
-Friction (:mod:`swingup_sim.friction`): each substep the jaws' torque comes from the bar's
+Friction (:mod:`swingup_core.friction`): each substep the jaws' torque comes from the bar's
 relative velocity and ``tau_t`` (Karnopp's band, eqs. 4-7); a held bar gets exactly
 ``-tau_t`` and zero relative velocity. A slipping step whose end velocity has the friction's
 sign (the jaws would have reversed the bar) is resolved inside the step
-(:func:`~swingup_sim.friction.stop_at_zero`): the bar stops at the crossing and is held or
+(:func:`~swingup_core.friction.stop_at_zero`): the bar stops at the crossing and is held or
 breaks away the drive's way. So ``tau * theta_dot <= 0`` (eq. 8) holds after every substep.
 
 Linear slip, eqs. (9)-(11): every substep the force the grip transmits to the bar is
@@ -67,8 +67,8 @@ commands; :meth:`Simulator.reset` leaves it. Workspace: a step that brings the w
 simulator refuses to step until a reset.
 
 Departures from the paper, and why: eq. (6)'s gravity sign follows eq. (3) (see
-:func:`swingup_sim.bar.drive_torque`); eq. (7)'s band torque is replaced by the dissipative
-hold/breakaway rule (see :mod:`swingup_sim.friction`); the grip reaction includes gravity by
+:func:`swingup_core.bar.drive_torque`); eq. (7)'s band torque is replaced by the dissipative
+hold/breakaway rule (see :mod:`swingup_core.friction`); the grip reaction includes gravity by
 default and the linear capacity counts both jaws (above); the paper's ideal pivot (exactly
 horizontal, constant pitch) is realised by the arm up to the PD-corrected integration
 drift (about 1e-6 m in height, 1e-13 rad in pitch on a 100 m/s^2 profile).
@@ -82,10 +82,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from swingup_sim import arm as arm_model
-from swingup_sim.bar import BarParams, energy, goal_energy
-from swingup_sim.friction import Contact, joint_friction, linear_capacity, stop_at_zero
-from swingup_sim.params import doc, require_non_negative, require_positive
+from swingup_core import arm as arm_model
+from swingup_core.bar import BarParams, energy, goal_energy
+from swingup_core.friction import Contact, joint_friction, linear_capacity, stop_at_zero
+from swingup_core.params import doc, require_non_negative, require_positive
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Velocity (m/s, rad/s) below which the arm and the bar count as at rest.
@@ -316,7 +316,7 @@ class Simulator:
               pivot_x: float = math.nan) -> SimState:
         """Arm at rest with gripper pitch ``pitch``, bar at rest at ``theta_initial``, held.
 
-        The pivot goes to :func:`swingup_sim.arm.default_pivot` (or the configured point);
+        The pivot goes to :func:`swingup_core.arm.default_pivot` (or the configured point);
         a finite ``pivot_x`` (m) moves it along the horizontal line of the default pivot,
         so that a swing whose pivot runs one way can start at the other end of the travel.
         Raises ValueError with the reason if that is out of the arm's reach. Starts a new

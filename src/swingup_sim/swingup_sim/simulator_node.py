@@ -1,6 +1,6 @@
 """The ``simulator`` node: the arm + bar simulation (:mod:`swingup_sim.simulator`) on ROS.
 
-Parameters: ``bar.*`` (:class:`~swingup_sim.bar.BarParams`, ``config/bar.yaml``),
+Parameters: ``bar.*`` (:class:`~swingup_core.bar.BarParams`, ``config/bar.yaml``),
 ``sim.*`` (:class:`~swingup_sim.simulator.SimConfig`) and the node's own
 :class:`NodeConfig` (both in ``config/sim.yaml``). They are read at start-up; a bad value
 makes the node print one line naming it and exit with status 2. Run-time changes are
@@ -59,13 +59,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String, UInt64
 from visualization_msgs.msg import Marker, MarkerArray
 
+from swingup_core import arm as arm_model
+from swingup_core import ros_params
+from swingup_core.bar import BarParams
+from swingup_core.params import ConfigError, doc, require_positive
 from swingup_interfaces.msg import GripperCommand, ObjectState
 from swingup_interfaces.srv import ResetSim
-from swingup_sim import arm as arm_model
-from swingup_sim import ros_params
-from swingup_sim.bar import BarParams
 from swingup_sim.imperfections import Imperfections, ImperfectPlant
-from swingup_sim.params import ConfigError, doc, require_positive
 from swingup_sim.simulator import SimConfig, SimState, Simulator, WorkspaceError
 
 NODE_NAME = "simulator"

@@ -4,7 +4,7 @@ Every ordered pair of a grid of angles in (-180, 180] deg (default every 10 deg,
 for a finer map) is planned and run as the supervisor would (automatic pitch, or one fixed
 ``--pitch``, and the pivot placement of ``swingup_controller.request.plan`` with the arm's
 travel), friction on, on the simulator library (no ROS):
-``swingup_controller.headless.run_regrasp``, one process per core (``--jobs``). Writes
+``swingup_studies.headless.run_regrasp``, one process per core (``--jobs``). Writes
 ``sweep.csv`` (one row per pair) and ``sweep.png`` (three heat maps: the outcome and why,
 the catch time, the peak commanded pivot acceleration) to ``--out`` (default
 ``out/sweep``). Ctrl-C stops it cleanly: the pairs done so far are
@@ -28,7 +28,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 DEFAULT_OUT = ROOT / "out" / "sweep"
 #: The paper's two cases (Section V): (theta_initial, theta_goal), deg.
 PAPER_CASES = ((80, -110), (-80, 110))
@@ -201,7 +201,7 @@ def grid(step: float) -> list[float]:
 def run_pair(task: tuple) -> dict:
     """Worker: one ``(theta_initial, theta_goal, estimator[, pitch])``, angles in deg
     (pitch None or absent: automatic), headless (see module doc)."""
-    from swingup_controller.headless import run_regrasp
+    from swingup_studies.headless import run_regrasp
 
     theta_i, theta_g, estimator, *rest = task
     pitch = rest[0] if rest else None
@@ -219,7 +219,7 @@ def plot(rows: list[dict], angles: list[float], path: Path, title: str) -> None:
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    from swingup_controller.headless import KINDS
+    from swingup_studies.headless import KINDS
 
     n = len(angles)
     index = {round(a, 6): k for k, a in enumerate(angles)}
@@ -275,7 +275,7 @@ def plot(rows: list[dict], angles: list[float], path: Path, title: str) -> None:
 
 def _legend(kind: str) -> str:
     groups = {"done": "success"}
-    from swingup_controller.headless import KINDS
+    from swingup_studies.headless import KINDS
 
     for outcome in ("rejected", "failed"):
         for k in KINDS[outcome]:
@@ -314,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     elapsed = time.monotonic() - progress.start
     rows = [r for r in results if r is not None]
     rows.sort(key=lambda r: (r["theta_initial_deg"], r["theta_goal_deg"]))
-    from swingup_controller.headless import FIELDS
+    from swingup_studies.headless import FIELDS
 
     csv_path, png_path = args.out / "sweep.csv", args.out / "sweep.png"
     write_csv(csv_path, rows, FIELDS)

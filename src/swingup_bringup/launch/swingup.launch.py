@@ -1,4 +1,4 @@
-"""The whole graph on a full ROS 2 Jazzy install: ``ros2 launch swingup_controller
+"""The whole graph on a full ROS 2 Jazzy install: ``ros2 launch swingup_bringup
 swingup.launch.py``. (Machines without launch use ``scripts/demo``, which starts the same
 four nodes with the same parameter files; see scripts/lib/graph.py.)"""
 
@@ -14,6 +14,8 @@ from launch_ros.actions import Node
 def generate_launch_description() -> LaunchDescription:
     sim_cfg = Path(get_package_share_directory("swingup_sim")) / "config"
     ctrl_cfg = Path(get_package_share_directory("swingup_controller")) / "config"
+    sup_cfg = Path(get_package_share_directory("swingup_supervisor")) / "config"
+    rec_cfg = Path(get_package_share_directory("mcap_recorder")) / "config"
     bar = str(sim_cfg / "bar.yaml")
     friction = LaunchConfiguration("friction")
     return LaunchDescription([
@@ -24,9 +26,9 @@ def generate_launch_description() -> LaunchDescription:
                          {"sim.friction_enabled": friction}]),
         Node(package="swingup_controller", executable="controller",
              parameters=[bar, str(ctrl_cfg / "controller.yaml")]),
-        Node(package="swingup_controller", executable="bag_recorder",
-             parameters=[str(ctrl_cfg / "recorder.yaml")]),
-        Node(package="swingup_controller", executable="supervisor",
+        Node(package="mcap_recorder", executable="bag_recorder",
+             parameters=[str(rec_cfg / "recorder.yaml")]),
+        Node(package="swingup_supervisor", executable="supervisor",
              parameters=[bar, str(sim_cfg / "sim.yaml"), str(ctrl_cfg / "controller.yaml"),
-                         str(ctrl_cfg / "supervisor.yaml")]),
+                         str(sup_cfg / "supervisor.yaml")]),
     ])

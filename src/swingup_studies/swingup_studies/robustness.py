@@ -3,7 +3,7 @@
 For each imperfection of ``swingup_sim.imperfections`` (and the simulator's joint torque
 limit), a sweep of its level from none to clearly too much, over a fixed set of regrasps
 (the paper's two cases at the paper's pitch of 130 deg, and six more with automatic pitch),
-each run headless (``swingup_controller.headless.run_regrasp``, friction on) without and
+each run headless (``swingup_studies.headless.run_regrasp``, friction on) without and
 with the EKF (``swingup_controller.estimator``). The EKF is told the sensors' specification
 (noise stds, latency: ``headless.calibrated``), not the model mismatch nor the actuation
 imperfections. Model mismatch levels are ratios k >= 1 of the controller's value to the
@@ -30,10 +30,9 @@ from collections import Counter, defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sweep import Progress, default_jobs, parallel_map, write_csv
+from swingup_studies.sweep import Progress, default_jobs, parallel_map, write_csv
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 DEFAULT_OUT = ROOT / "out" / "robustness"
 #: Share of successful regrasps reported as the threshold.
 THRESHOLD = 0.9
@@ -123,9 +122,9 @@ def run_task(task: tuple[str, float, int, int, bool, int]) -> dict:
     """Worker: one regrasp of PAIRS[pair] with one study's level imposed (``rep``: which of
     the study's repeats, i.e. which noise seed)."""
     from swingup_controller.config import ControllerConfig
-    from swingup_controller.headless import calibrated, run_regrasp
     from swingup_sim.imperfections import Imperfections
     from swingup_sim.simulator import SimConfig
+    from swingup_studies.headless import calibrated, run_regrasp
 
     key, level, sign, pair, estimator, rep = task
     imp_kwargs, sim_kwargs = ({}, {}) if key == "baseline" else _impose(STUDIES[key], level,
@@ -312,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
     progress.close()
     elapsed = time.monotonic() - progress.start
     rows = [r for r in results if r is not None]
-    from swingup_controller.headless import FIELDS
+    from swingup_studies.headless import FIELDS
 
     out = args.out
     write_csv(out / "robustness.csv", rows, ("study", "level", "sign", "pair", "rep", *FIELDS))

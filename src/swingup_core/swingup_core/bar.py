@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swingup_sim.params import doc, require_positive
+from swingup_core.params import doc, require_positive
 
 #: Standard gravity (m/s^2); the simulator reads its own value from config.
 G0 = 9.81

@@ -31,18 +31,18 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from swingup_controller import service_call
 from swingup_controller.config import ControllerConfig
-from swingup_controller.episode_bags import EpisodeBags
 from swingup_controller.request import RegraspPlan, RequestError, plan
+from swingup_core import arm as arm_model
+from swingup_core import ros_params
+from swingup_core.bar import BarParams
+from swingup_core.params import doc, require_positive
 from swingup_interfaces.action import Regrasp as RegraspAction
 from swingup_interfaces.msg import GripperCommand, ObjectState
 from swingup_interfaces.srv import ArmController, Regrasp, ResetSim
-from swingup_sim import arm as arm_model
-from swingup_sim import ros_params
-from swingup_sim.bar import BarParams
-from swingup_sim.params import doc, require_positive
 from swingup_sim.simulator import SimConfig
+from swingup_supervisor import service_call
+from swingup_supervisor.episode_bags import EpisodeBags
 
 #: Requests a service may hold before it drops any (many clients at the same moment).
 REQUEST_QUEUE = 1000

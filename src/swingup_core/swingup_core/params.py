@@ -3,7 +3,7 @@
 Pure Python (no rclpy): the same files configure the nodes (``--params-file``) and the
 headless library (tests, sweeps, notebooks). Each dataclass field carries its description
 (with its SI unit) in ``metadata["doc"]``; nodes declare one ROS parameter per field with
-that description (see ``swingup_sim.ros_params``), and values are validated by the
+that description (see ``swingup_core.ros_params``), and values are validated by the
 dataclass itself, so a node and a notebook refuse the same bad values with the same message.
 """
 

@@ -16,7 +16,7 @@ from typing import Any, TypeVar
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 
-from swingup_sim.params import ConfigError, build
+from swingup_core.params import ConfigError, build
 
 T = TypeVar("T")
 

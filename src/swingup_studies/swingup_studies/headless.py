@@ -5,7 +5,7 @@ request, in one process, for sweeps and benchmarks (``scripts/sweep``,
 ``scripts/robustness``). :func:`run_regrasp` is the entry point:
 
 1. Plan (Algorithm 1 line 1 and the start of the pivot), as the supervisor does:
-   ``request.plan`` with the arm's travel per pitch (``swingup_sim.arm.travel_limits`` on the
+   ``request.plan`` with the arm's travel per pitch (``swingup_core.arm.travel_limits`` on the
    line of ``arm.default_pivot``, within the simulator's ``singularity_margin``), so the
    predicted excursion is centred in the arm's horizontal range. The plan uses the bar the
    *controller* believes in (the model mismatch of the imperfections). A refused request is
@@ -35,8 +35,8 @@ from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import make_controller
 from swingup_controller.request import RegraspPlan, RequestError, plan
 from swingup_controller.rollout import run
-from swingup_sim import arm as arm_model
-from swingup_sim.bar import BarParams, wrap_angle
+from swingup_core import arm as arm_model
+from swingup_core.bar import BarParams, wrap_angle
 from swingup_sim.imperfections import Imperfections, ImperfectPlant
 from swingup_sim.simulator import SimConfig, Simulator, WorkspaceError
 

@@ -1,8 +1,8 @@
 """``bag_recorder``: record every topic of the graph into rosbag2-compatible MCAP bags.
 
-Run: ``python -m swingup_controller.bag.recorder_node --ros-args -p use_sim_time:=true``
+Run: ``python -m mcap_recorder.recorder_node --ros-args -p use_sim_time:=true``
 (or ``-p bag_path:=bags/episode_001``). The bag format and its crash safety are described in
-:mod:`swingup_controller.bag.writer`.
+:mod:`mcap_recorder.writer`.
 
 What it does
     Every ``discovery_period`` s (steady clock, so it also runs while sim time is paused) it
@@ -65,7 +65,7 @@ Episodes (the interface for the supervisor)
 Shutdown
     SIGINT, SIGTERM and SIGHUP stop spinning and finalise the open bag (summary, indexes,
     ``metadata.yaml``); a second signal during finalisation is ignored, so Ctrl-C never leaves
-    a half-written file. After SIGKILL see :mod:`~swingup_controller.bag.writer` (``bag recover``).
+    a half-written file. After SIGKILL see :mod:`~mcap_recorder.writer` (``bag recover``).
 """
 
 from __future__ import annotations
@@ -98,8 +98,8 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
-from swingup_sim.params import ConfigError
-from swingup_sim.ros_params import check_overrides_applied
+from swingup_core.params import ConfigError
+from swingup_core.ros_params import check_overrides_applied
 
 from .writer import (
     ROSBAG2_CHUNK_SIZE,

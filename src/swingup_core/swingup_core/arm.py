@@ -5,7 +5,7 @@ Pure library (Pinocchio + numpy, no rclpy).
 Model. ``example_robot_data.load('ur5')`` reduced with ``pin.buildReducedModel`` by locking
 shoulder_pan, wrist_2 and wrist_3 at 0. What is left is a 3R arm (shoulder_lift, elbow,
 wrist_1); all three axes are world +y, so the arm moves in the world x-z plane (the bar
-model's plane, :mod:`swingup_sim.bar`) and every rotation is about +y, the sense of phi.
+model's plane, :mod:`swingup_core.bar`) and every rotation is about +y, the sense of phi.
 At q = 0 the arm is stretched along +x at shoulder height and the wrist points down.
 
 Pivot frame ``pivot`` (attached to wrist_1_joint, i.e. rigidly to wrist_3_link). With
@@ -52,7 +52,7 @@ import example_robot_data
 import numpy as np
 import pinocchio as pin
 
-from swingup_sim.bar import BarParams
+from swingup_core.bar import BarParams
 
 ARM_JOINTS = ("shoulder_lift_joint", "elbow_joint", "wrist_1_joint")
 LOCKED_JOINTS = ("shoulder_pan_joint", "wrist_2_joint", "wrist_3_joint")

@@ -63,7 +63,7 @@ ROS_DISTRO = "jazzy"
 PROFILE = "ros2"
 SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
-LIBRARY = "swingup_controller.bag (mcap-python)"
+LIBRARY = "mcap_recorder (mcap-python)"
 #: ``RMW_DURATION_INFINITE`` in nanoseconds; written as ``sec: 9223372036, nsec: 854775807``.
 DURATION_INFINITE_NS = 2**63 - 1
 #: Largest int64: rosbag2's ``starting_time`` of a bag without messages.

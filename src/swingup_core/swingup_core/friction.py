@@ -1,14 +1,14 @@
 """The semi-active pivot: torsional friction of the two jaws on the bar, eqs. (4)-(8).
 
 Pure Python (no rclpy, no numpy in the hot path: the simulator calls this every physics
-substep). Conventions are those of :mod:`swingup_sim.bar`: ``normal_force`` is the force
+substep). Conventions are those of :mod:`swingup_core.bar`: ``normal_force`` is the force
 of *each* jaw, so the pair holds up to ``2 gamma f_N`` at rest (eq. 4 for both jaws) and
 drags with ``2 nu f_N`` while slipping (eq. 5 for both jaws); every torque here is the
 total of both jaws, acting on the bar about the pivot, positive about world +y.
 
 ``drive_torque`` is Karnopp's net torque tau_t (eq. 6), i.e. everything but friction on
 the bar's row of the coupled dynamics: ``I_p theta_ddot = tau_t + tau``. For a pivot with
-horizontal acceleration only it is :func:`swingup_sim.bar.drive_torque`; the simulator
+horizontal acceleration only it is :func:`swingup_core.bar.drive_torque`; the simulator
 computes it for the full arm motion.
 
 The model (Karnopp's stick band |theta_dot| <= epsilon, Section III-B):

@@ -2,7 +2,7 @@
 
 The recorder starts a bag at a path when its ``bag_path`` parameter is set (through its
 standard ``/bag_recorder/set_parameters`` service) and finalises it on
-``/bag_recorder/stop``; see :mod:`swingup_controller.bag.recorder_node`. Recording is
+``/bag_recorder/stop``; see :mod:`mcap_recorder.recorder_node`. Recording is
 best-effort for the regrasp: without a recorder the regrasp still runs and the response's
 ``bag_path`` is empty, and the log says why.
 """
@@ -20,8 +20,8 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from swingup_controller import service_call
-from swingup_controller.bag.recorder_node import split_request
+from mcap_recorder.recorder_node import split_request
+from swingup_supervisor import service_call
 
 RECORDER = "/bag_recorder"
 WAIT_S = 5.0
