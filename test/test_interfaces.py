@@ -106,3 +106,15 @@ def test_action_round_trip_with_feedback_and_cancel(node: Node, nodes) -> None:
     assert result.result().result.message == "cancelled"
     # feedback is monotone in the peer: what arrived arrived in order
     assert feedback == sorted(feedback)
+
+
+def test_the_outcome_codes_mirror_the_message():
+    """swingup_controller.outcome is the Python mirror of msg/RegraspOutcome: same names,
+    same numbers, so a code means the same on the wire and in the library."""
+    from swingup_controller.outcome import Outcome, Reason
+    from swingup_interfaces.msg import RegraspOutcome
+
+    constants = {k: v for k, v in vars(RegraspOutcome).items()
+                 if k.isupper() and isinstance(v, int)}
+    expected = {m.name: m.value for m in Outcome} | {m.name: m.value for m in Reason}
+    assert constants == expected

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
   <depend>rclpy</depend>
   <depend>std_srvs</depend>
+  <depend>mcap_recorder_interfaces</depend>
   <depend>python3-yaml</depend>
   <depend>mcap</depend>
   <test_depend>python3-pytest</test_depend>

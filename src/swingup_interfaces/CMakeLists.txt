@@ -4,16 +4,21 @@ project(swingup_interfaces)
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
 find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ObjectState.msg"
   "msg/GripperCommand.msg"
+  "msg/RegraspOutcome.msg"
+  "msg/ControllerPhase.msg"
+  "msg/SimStatus.msg"
   "srv/Regrasp.srv"
   "srv/ResetSim.srv"
   "srv/ArmController.srv"
   "action/Regrasp.action"
-  DEPENDENCIES std_msgs action_msgs
+  "action/ExecuteRegrasp.action"
+  DEPENDENCIES std_msgs builtin_interfaces action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

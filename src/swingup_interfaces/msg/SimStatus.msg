@@ -1,0 +1,22 @@
+# The simulator's episode status (/swingup/sim/status, reliable, transient local, depth 1):
+# published when it changes, never per step. The supervisor follows this and the
+# controller's action instead of the 1 kHz topics.
+uint8 IDLE=0                    # holding, not stepping (no episode, or before the first command)
+uint8 RUNNING=1                 # stepping an episode
+uint8 AT_REST=2                 # the episode's arm is at rest with the bar clamped; stepping ended
+uint8 HELD=3                    # stopped by a fault: bar clamped, arm braked (see fault)
+
+uint8 FAULT_NONE=0
+uint8 FAULT_WORKSPACE=1         # the pivot reached the edge of the arm's workspace
+uint8 FAULT_PROTECTIVE_STOP=2   # a joint passed its URDF velocity (or effort) limit
+uint8 FAULT_WATCHDOG=3          # no valid command for the watchdog's time while moving
+
+builtin_interfaces/Time stamp   # sim time of the change
+uint32 episode
+uint8 state                     # IDLE, RUNNING, AT_REST or HELD
+uint64 step                     # last control step of the episode at the change
+uint8 fault                     # FAULT_* (FAULT_NONE unless state is HELD)
+string joint                    # the joint at fault ("" if none)
+float64 value                   # its value at the fault (rad/s, N m or m), NaN if none
+float64 limit                   # the limit it passed, NaN if none
+string text                     # the reason in words
