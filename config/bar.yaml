@@ -1,5 +1,7 @@
 # The pinched bar and its contact with the jaws (SI units): the paper's Section V values.
 # Under the /** wildcard, so every node (simulator and controller) reads the same bar.* values.
+# The one home of these values: BarParams() reads its defaults from this file (installed to
+# share/swingup_core/config).
 /**:
   ros__parameters:
     bar:

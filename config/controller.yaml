@@ -1,9 +1,9 @@
 # The controller node (swingup_controller.config.ControllerConfig), SI units and radians.
-# The bar (bar.*) comes from bar.yaml. Under /** with the controller.* prefix: every node
-# that loads this file (controller, supervisor) sees the same values, and a command-line
-# -p controller.x:=... (also a /** entry) overrides it, which a node-named section would not.
-# The supervisor uses these as a regrasp's defaults and for the pitch selection, so both
-# judge a regrasp with the same values. Floats keep a decimal point: ROS refuses an integer
+# The one home of these values: ControllerConfig() and the node's declared defaults read
+# them from this file (installed to share/swingup_controller/config), so a change here is
+# the whole change. The bar (bar.*) comes from bar.yaml. Under /** with the controller.*
+# prefix so that a command-line -p controller.x:=... (also a /** entry) overrides it, which
+# a node-named section would not. Floats keep a decimal point: ROS refuses an integer
 # literal for a double parameter.
 /**:
   ros__parameters:
@@ -15,7 +15,7 @@
       law: compensated              # compensated (eq. 18 + friction compensation, bleed) | paper
       compensation_cos_min: 0.2     # 1, floor of |cos phi| in the friction compensation
       energy_bias: 0.01             # 1, compensated law aims at E_d + this x 2 m g l
-      bleed_window_rad: 0.34906585  # rad (20 deg), angle before the goal where the jaws bleed the bias
+      bleed_window_rad: 0.3490658503988659  # rad (20 deg), angle before the goal where the jaws bleed the bias
       accel_limit: 40.0             # m/s^2, limit on the commanded pivot acceleration
       # Goal ellipse, eq. (22): (phi - phi_d)^2 + (w phi_dot)^2 <= epsilon^2
       tolerance: 0.005              # rad, epsilon
@@ -27,7 +27,7 @@
       brake_decel: 20.0             # m/s^2, largest brake deceleration (line 12)
       max_normal_force: 100.0       # N per jaw, as sim.max_normal_force
       stick_velocity: 0.01          # rad/s, |theta_dot| below which the bar counts as stuck
-      escape_tolerance: 0.03490659  # rad (2 deg), clamp lost the bar beyond this after the catch
+      escape_tolerance: 0.03490658503988659  # rad (2 deg), clamp lost the bar beyond this after the catch
       rest_velocity: 1.0e-4         # m/s, |pivot velocity| below which the arm is at rest
       # Timing and supervision
       control_period_s: 0.001       # s, one lockstep step (as sim.control_dt)
@@ -35,10 +35,10 @@
       timeout_s: 3.0                # s (sim), impact to catch
       settle_timeout_s: 2.0         # s (sim), catch to DONE
       # Pitch selection, Algorithm 1 line 1, eqs. (23)-(26)
-      lambda_rad: 0.17453293        # rad (10 deg), lambda of eq. (24)
+      lambda_rad: 0.17453292519943295        # rad (10 deg), lambda of eq. (24)
       min_energy_gap: 0.05          # 1, least |E_d - E_o| / (2 m g l)
       reach_limit_m: 0.35           # m, largest |x - x_0| of the pivot either way
-      pitch_step_rad: 0.08726646    # rad (5 deg), candidate grid
+      pitch_step_rad: 0.08726646259971647    # rad (5 deg), candidate grid
       pitch_rollouts: 72            # 1, model rollouts tried at most
       # State estimator before Algorithm 1 (swingup_controller.estimator), beyond the paper
       estimator: none               # none (measured state as is) | ekf (Kalman filter, eq. 3 model)

@@ -1,5 +1,6 @@
 # Imperfections the simulator node imposes (swingup_sim.imperfections.Imperfections), SI units
-# and radians; every value 0 = off (the paper's ideal sensing and actuation). For the
+# and radians; every value 0 = off (the paper's ideal sensing and actuation); Imperfections()
+# reads its defaults from this file (installed to share/swingup_sim/config). For the
 # simulator node only: pass it after sim.yaml (--params-file config/imperfections.yaml).
 # The model-mismatch fields act on the controller's bar and are refused by the simulator:
 # give the controller other bar.* values instead. The joint torque limit is the simulator's

@@ -1,5 +1,6 @@
 # The simulator node (SI units, radians). sim.* is swingup_sim.simulator.SimConfig; the rest
-# are the node's own settings (swingup_sim.simulator_node.NodeConfig). Floats keep a decimal
+# are the node's own settings (swingup_sim.simulator_node.NodeConfig); both read their
+# defaults from this file (installed to share/swingup_sim/config). Floats keep a decimal
 # point: ROS refuses an integer literal for a double parameter. Under /** rather than
 # simulator: so that a command-line -p (a /** override in Jazzy) wins over this file; only
 # the simulator loads it.
@@ -22,6 +23,7 @@
       brake_deceleration: 10.0    # m/s^2, safe state: horizontal braking of the pivot
       max_normal_force: 100.0     # N per jaw, gripper limit (commands are clipped to it)
       singularity_margin: 0.02    # m, closest approach of the wrist to a singular reach
+      torque_limit_scale: 0.0     # 1, joint torques clipped to this x the URDF effort limit (0 = none)
     lockstep: true                # step only on the command answering the last state
     real_time_factor: 1.0         # free-running mode (lockstep false): sim s per wall s
     command_timeout: 0.5          # s (wall), no valid command while moving -> safe stop

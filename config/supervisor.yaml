@@ -1,4 +1,5 @@
 # The supervisor node (/swingup/regrasp service and action). Units in each comment.
+# SupervisorConfig() reads its defaults from this file (share/swingup_supervisor/config).
 # Under /** (not a node-named section) so that a command-line -p wins: only the
 # supervisor loads this file.
 # The controller defaults (gain, impact, tolerance, timeout) and the pitch-selection

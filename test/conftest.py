@@ -20,6 +20,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts" / "lib"))  # graph.py: how the nodes are started
+from graph import die_with_parent  # noqa: E402  (scripts/lib, just put on the path)
+
 _private_count = 0
 
 
@@ -54,7 +56,8 @@ def ros_env(**extra: str) -> dict[str, str]:
 
 
 class NodeProcess:
-    """A node started as its own process, stopped with SIGINT then SIGKILL on teardown."""
+    """A node started as its own process, stopped with SIGINT then SIGKILL on teardown;
+    SIGTERM from the kernel if the test run dies first (killed from outside: no teardown)."""
 
     def __init__(self, args: list[str], name: str, log_dir: Path, env: dict | None = None):
         self.name = name
@@ -67,6 +70,7 @@ class NodeProcess:
             stdout=self._log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
+            preexec_fn=die_with_parent(),
         )
 
     def log(self) -> str:
@@ -132,13 +136,19 @@ def client_node():
 def pytest_collection_modifyitems(config, items) -> None:
     """Tests that SIGKILL a node run last: a killed node's DDS participant lingers in
     discovery until its lease expires, and its ghost endpoints (a service server that
-    never answers) would disturb the graphs of the tests after it."""
+    never answers) would disturb the graphs of the tests after it.
+
+    Tests marked ``slow`` are deselected unless SWINGUP_SLOW=1. No test is retried: a test
+    that needs a rerun has a race to find. SWINGUP_RERUNS=N retries the ``ros`` tests up to
+    N times (after a pause), only to diagnose a race (the summary names retried tests).
+    """
+    if os.environ.get("SWINGUP_SLOW") != "1":
+        slow = [item for item in items if item.get_closest_marker("slow") is not None]
+        if slow:
+            config.hook.pytest_deselected(items=slow)
+            items[:] = [item for item in items if item.get_closest_marker("slow") is None]
     items.sort(key=lambda item: item.get_closest_marker("kills") is not None)
-    # Tests that run the real nodes over DDS on a shared 2-core machine are retried (at
-    # most twice, after a pause): discovery races under load (a reply dropped before the
-    # client's reader is matched) are the middleware's, not the code's. Pure library tests
-    # are never retried. SWINGUP_RERUNS=0 turns the retries off (to see every race).
-    reruns = int(os.environ.get("SWINGUP_RERUNS", "2"))
+    reruns = int(os.environ.get("SWINGUP_RERUNS", "0"))
     for item in items:
         if reruns > 0 and item.get_closest_marker("ros") is not None:
             item.add_marker(pytest.mark.flaky(reruns=reruns, reruns_delay=3))

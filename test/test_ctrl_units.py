@@ -199,20 +199,10 @@ def test_swing_force_is_eq_11_fixed_point():
 # -- config -----------------------------------------------------------------------------------
 
 
-def test_config_file_matches_defaults():
-    cfg = load([ROOT / "config" / "bar.yaml", ROOT / "config" / "controller.yaml"])
-    for f in dataclasses.fields(ControllerConfig):
-        value, default = getattr(cfg, f.name), getattr(ControllerConfig(), f.name)
-        if isinstance(default, float):
-            assert value == pytest.approx(default, rel=1e-6), f.name
-        else:
-            assert value == default, f.name
-
-
 def test_every_field_has_a_doc_with_unit():
     for f in dataclasses.fields(ControllerConfig):
         text = f.metadata.get("doc", "")
-        if isinstance(f.default, str):
+        if f.type == "str":
             assert "'" in text, f.name  # a choice: the doc lists the values
             continue
         assert "," in text and text.rsplit(",", 1)[1].strip(), f.name

@@ -8,7 +8,6 @@ only bounds the waits here; nothing is asserted about it.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import subprocess
@@ -227,14 +226,9 @@ def test_bad_parameter_exits_non_zero_with_one_line(override: str, message: str)
     assert lines[0].startswith("simulator: configuration error:") and message in lines[0]
 
 
-def test_the_node_settings_in_sim_yaml_are_the_documented_defaults() -> None:
-    from swingup_core.params import build, load_files
+def test_the_node_settings_refuse_bad_values() -> None:
     from swingup_sim.simulator_node import NodeConfig
 
-    values = load_files([ROOT / "config" / "sim.yaml"], "simulator")
-    own = {k: v for k, v in values.items() if not k.startswith("sim.")}
-    assert set(own) == {f.name for f in dataclasses.fields(NodeConfig)}
-    assert build(NodeConfig, own) == NodeConfig()
     with pytest.raises(ValueError, match="command_timeout must be a finite number > 0"):
         NodeConfig(command_timeout=0.0)
 

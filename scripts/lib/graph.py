@@ -1,52 +1,86 @@
-"""The node graph as processes: what a launch file would do, for a machine without launch.
+"""The node graph as processes: what the launch file does, for a machine without launch.
 
-One table says how each node starts (the installed executable, as ``ros2 run`` finds it,
-plus its parameter files); ``scripts/<node>`` runs one entry, ``scripts/demo`` and the
-integration tests start several. Stopping is SIGINT first (nodes finalise what they
-write, e.g. the recorder's bag), then SIGTERM, then SIGKILL, per process group, so no
-child is left behind.
+How each node starts (package, executable, parameter files, profiles such as
+``friction_off``) is the one table ``swingup_bringup.nodes``, which the launch file reads
+too; here the files come from the checkout's ``config/``. ``scripts/<node>`` runs one entry
+(``graph.py run <node>``), ``scripts/demo`` and the integration tests start several.
+Stopping is SIGINT first (nodes finalise what they write, e.g. the recorder's bag), then
+SIGTERM, then SIGKILL, per process group, so no child is left behind; and every node gets
+SIGTERM from the kernel if the process that started it dies first (:func:`die_with_parent`),
+so a killed test run or demo leaves no node running.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import functools
 import os
 import signal
 import subprocess
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config"
+try:
+    from swingup_bringup.nodes import NODES, PROFILES, param_args
+except ImportError:  # the workspace is not sourced: the table's source is enough
+    sys.path.insert(0, str(ROOT / "src" / "swingup_bringup"))
+    from swingup_bringup.nodes import NODES, PROFILES, param_args
+
+__all__ = ["NODES", "PROFILES", "Graph", "Process", "command", "die_with_parent",
+           "parent_death_signal", "run_one", "stop_process"]
+
+#: prctl option: the signal the kernel sends this process when its parent dies.
+_PR_SET_PDEATHSIG = 1
+_LIBC = ctypes.CDLL(None, use_errno=True)  # loaded before any fork: a preexec_fn must not
 
 
-def _params(*names: str) -> list[str]:
+def die_with_parent(sig: int = signal.SIGTERM) -> Callable[[], None]:
+    """A ``preexec_fn`` for Popen: the child gets ``sig`` when the process that started it
+    dies, however it dies (SIGKILL included), so a node never outlives its test run, demo
+    or script. SIGTERM, not SIGKILL: the nodes stop cleanly on it (a bag is finalised).
+
+    Linux's PR_SET_PDEATHSIG fires when the *thread* that forked exits: start nodes from a
+    thread that lives as long as they should (the main thread, as everywhere here). The
+    setting survives the exec of the node. If the parent died before prctl took effect the
+    child is already an orphan: it signals itself.
+    """
+    return functools.partial(parent_death_signal, sig, os.getpid())
+
+
+def parent_death_signal(sig: int, parent: int) -> None:
+    """Ask the kernel for ``sig`` when this process's parent (pid ``parent``) dies."""
+    _LIBC.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+    if os.getppid() != parent:
+        os.kill(os.getpid(), sig)
+
+
+def _files(node: str) -> list[str]:
     args: list[str] = []
-    for name in names:
-        args += ["--params-file", str(CONFIG / name)]
+    for name in NODES[node].files:
+        if (CONFIG / name).exists():
+            args += ["--params-file", str(CONFIG / name)]
     return args
 
 
-#: node -> (package, executable, parameter files)
-NODES: dict[str, tuple[str, str, tuple[str, ...]]] = {
-    "simulator": ("swingup_sim", "simulator", ("bar.yaml", "sim.yaml", "imperfections.yaml")),
-    "controller": ("swingup_controller", "controller", ("bar.yaml", "controller.yaml")),
-    "supervisor": ("swingup_supervisor", "supervisor",
-                   ("bar.yaml", "sim.yaml", "controller.yaml", "supervisor.yaml")),
-    "bag_recorder": ("mcap_recorder", "bag_recorder", ("recorder.yaml",)),
-}
+def _executable(node: str) -> Path:
+    spec = NODES[node]
+    return ROOT / "install" / spec.package / "lib" / spec.package / spec.executable
 
 
-def command(node: str, extra: list[str] | None = None, params: list[str] | None = None
-            ) -> list[str]:
-    """The command line of ``node``: its executable, its parameter files, ``-p`` overrides."""
-    package, executable, files = NODES[node]
-    exe = ROOT / "install" / package / "lib" / package / executable
+def command(node: str, extra: list[str] | None = None, params: list[str] | None = None,
+            profiles: tuple[str, ...] | list[str] = ()) -> list[str]:
+    """The command line of ``node``: its executable, its parameter files, then the
+    ``profiles``' overrides and ``params`` (``name:=value``) as ``-p``, later ones winning."""
+    exe = _executable(node)
     if not exe.exists():
         raise FileNotFoundError(f"{exe} is missing: run scripts/setup")
-    ros_args = ["--ros-args", *_params(*[f for f in files if (CONFIG / f).exists()])]
-    for override in params or []:
+    ros_args = ["--ros-args", *_files(node)]
+    for override in [*param_args(node, profiles), *(params or [])]:
         ros_args += ["-p", override]
     return [str(exe), *(extra or []), *ros_args]
 
@@ -69,16 +103,18 @@ class Graph:
     env: dict[str, str] = field(default_factory=lambda: dict(os.environ))
     processes: list[Process] = field(default_factory=list)
 
-    def start(self, node: str, params: list[str] | None = None, name: str | None = None
-              ) -> Process:
+    def start(self, node: str, params: list[str] | None = None, name: str | None = None,
+              profiles: tuple[str, ...] | list[str] = ()) -> Process:
+        """Start ``node`` (a :data:`NODES` entry) with ``profiles`` and ``-p params``."""
         name = name or node
         log = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             log = self.log_dir / f"{name}.log"
         out = open(log, "w") if log else subprocess.DEVNULL  # noqa: SIM115
-        proc = subprocess.Popen(command(node, params=params), cwd=ROOT, env=self.env,
-                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(command(node, params=params, profiles=profiles), cwd=ROOT,
+                                env=self.env, stdout=out, stderr=subprocess.STDOUT,
+                                start_new_session=True, preexec_fn=die_with_parent())
         process = Process(name, proc, log)
         self.processes.append(process)
         return process
@@ -114,20 +150,22 @@ def stop_process(proc: subprocess.Popen, grace: float = 10.0) -> int:
 
 
 def run_one(node: str, argv: list[str]) -> int:
-    """``scripts/<node>``: replace this process with the node (as ``ros2 run`` would)."""
-    package, executable, files = NODES[node]
-    exe = ROOT / "install" / package / "lib" / package / executable
+    """``scripts/<node>``: replace this process with the node (as ``ros2 run`` would), with
+    its parameter files first so that the user's own ``-p``/``--params-file`` win.
+
+    Arguments before a ``--ros-args`` go to the node as they are; with no ``--ros-args``
+    every argument is a ROS argument (``scripts/controller -p controller.law:=paper``).
+    """
+    exe = _executable(node)
     if not exe.exists():
         print(f"{node}: {exe} is missing: run scripts/setup", file=sys.stderr)
         return 1
-    args = [str(exe), *argv]
-    # Parameter files go first so that the user's own --ros-args overrides win.
-    files = _params(*[f for f in files if (CONFIG / f).exists()])
-    if "--ros-args" in args:
-        i = args.index("--ros-args")
-        args[i + 1:i + 1] = files
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        args = [str(exe), *argv[:i + 1], *_files(node), *argv[i + 1:]]
     else:
-        args += ["--ros-args", *files]
+        args = [str(exe), "--ros-args", *_files(node), *argv]
+    parent_death_signal(signal.SIGTERM, os.getppid())  # the node ends with the script's caller
     os.execv(args[0], args)
     return 0  # not reached
 

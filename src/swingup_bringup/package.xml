@@ -6,6 +6,7 @@
   <description>Launch file for the whole swing-up regrasp graph.</description>
   <maintainer email="swingup@example.com">swingup</maintainer>
   <license>Apache-2.0</license>
+  <depend>swingup_core</depend>
   <depend>swingup_sim</depend>
   <depend>swingup_controller</depend>
   <depend>swingup_supervisor</depend>

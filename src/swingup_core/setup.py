@@ -11,6 +11,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        # bar.yaml is the home of BarParams' defaults (swingup_core.params.shipped); relative
+        # to this file as swingup_sim's setup.py explains.
+        (f"share/{PACKAGE}/config", ["../../config/bar.yaml"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

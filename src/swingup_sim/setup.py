@@ -13,7 +13,8 @@ Both were checked with colcon 0.21 (``colcon build --packages-select swingup_sim
 from setuptools import find_packages, setup
 
 PACKAGE = "swingup_sim"
-CONFIG = ["../../config/bar.yaml", "../../config/sim.yaml", "../../config/imperfections.yaml"]
+# Its own files only: bar.yaml belongs to swingup_core (BarParams), the rest to their nodes.
+CONFIG = ["../../config/sim.yaml", "../../config/imperfections.yaml"]
 
 setup(
     name=PACKAGE,

@@ -1,34 +1,45 @@
 """The whole graph on a full ROS 2 Jazzy install: ``ros2 launch swingup_bringup
-swingup.launch.py``. (Machines without launch use ``scripts/demo``, which starts the same
-four nodes with the same parameter files; see scripts/lib/graph.py.)"""
+swingup.launch.py [friction:=false]``.
+
+Every node, its package, executable and parameter files come from the one table,
+``swingup_bringup.nodes`` (which ``scripts/demo`` and ``scripts/<node>`` read too, through
+scripts/lib/graph.py); each file comes from the share directory of the package that owns it.
+``friction:=false`` is the table's ``friction_off`` profile: the simulator without kinetic
+friction *and* the controller on the paper's bare law, as ``scripts/demo --friction off``.
+"""
 
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from swingup_bringup.nodes import CONFIG_OWNER, NODES, friction_profiles, overrides
+
+
+def _config(file: str) -> str:
+    return str(Path(get_package_share_directory(CONFIG_OWNER[file])) / "config" / file)
+
+
+def _nodes(context, *_args, **_kwargs) -> list:
+    profiles = friction_profiles(LaunchConfiguration("friction").perform(context))
+    actions = []
+    for name, spec in NODES.items():
+        parameters: list = [_config(f) for f in spec.files]
+        extra = overrides(name, profiles)
+        if extra:
+            parameters.append(extra)
+        actions.append(Node(package=spec.package, executable=spec.executable, name=name,
+                            parameters=parameters, output="screen"))
+    return actions
+
 
 def generate_launch_description() -> LaunchDescription:
-    sim_cfg = Path(get_package_share_directory("swingup_sim")) / "config"
-    ctrl_cfg = Path(get_package_share_directory("swingup_controller")) / "config"
-    sup_cfg = Path(get_package_share_directory("swingup_supervisor")) / "config"
-    rec_cfg = Path(get_package_share_directory("mcap_recorder")) / "config"
-    bar = str(sim_cfg / "bar.yaml")
-    friction = LaunchConfiguration("friction")
     return LaunchDescription([
         DeclareLaunchArgument("friction", default_value="true",
-                              description="torsional friction at the pivot"),
-        Node(package="swingup_sim", executable="simulator",
-             parameters=[bar, str(sim_cfg / "sim.yaml"), str(sim_cfg / "imperfections.yaml"),
-                         {"sim.friction_enabled": friction}]),
-        Node(package="swingup_controller", executable="controller",
-             parameters=[bar, str(ctrl_cfg / "controller.yaml")]),
-        Node(package="mcap_recorder", executable="bag_recorder",
-             parameters=[str(rec_cfg / "recorder.yaml")]),
-        Node(package="swingup_supervisor", executable="supervisor",
-             parameters=[bar, str(sim_cfg / "sim.yaml"), str(ctrl_cfg / "controller.yaml"),
-                         str(sup_cfg / "supervisor.yaml")]),
+                              description="kinetic torsional friction at the pivot; false "
+                                          "also runs the controller's bare law (eq. 15)"),
+        OpaqueFunction(function=_nodes),
     ])

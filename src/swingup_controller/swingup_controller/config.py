@@ -19,6 +19,7 @@ from swingup_core.params import (
     load_files,
     require_non_negative,
     require_positive,
+    shipped,
 )
 
 #: Parameter prefix of the controller group in the YAML files and on the nodes.
@@ -32,84 +33,65 @@ ESTIMATORS = ("none", "ekf")
 
 
 @dataclass(frozen=True)
+@shipped("controller.yaml", "controller.")
 class ControllerConfig:
     """Gains, tolerances and limits of the swing-up regrasp controller (SI units, radians)."""
 
-    gain: float = doc("Gamma of the energy law eq. (18), m s^-1 J^-1", default=80.0)
-    impact: float = doc("delta of the initial impact eq. (20), m/s^2", default=5.0)
-    impact_duration_s: float = doc("Delta t of the initial impact (Algorithm 1 line 5), s",
-                                   default=0.02)
-    tolerance: float = doc("epsilon of the goal ellipse eq. (22), rad", default=0.005)
+    gain: float = doc("Gamma of the energy law eq. (18), m s^-1 J^-1")
+    impact: float = doc("delta of the initial impact eq. (20), m/s^2")
+    impact_duration_s: float = doc("Delta t of the initial impact (Algorithm 1 line 5), s")
+    tolerance: float = doc("epsilon of the goal ellipse eq. (22), rad")
     velocity_weight_s: float = doc(
-        "w in H = diag(1, w^2) of eq. (22): phi_dot is weighted by this time constant, s",
-        default=0.02)
-    lambda_rad: float = doc("lambda of eq. (24): least distance of phi_d from upright, rad",
-                            default=math.radians(10.0))
+        "w in H = diag(1, w^2) of eq. (22): phi_dot is weighted by this time constant, s")
+    lambda_rad: float = doc("lambda of eq. (24): least distance of phi_d from upright, rad")
     law: str = doc("energy law: 'compensated' (eq. 18 + friction compensation of eq. 14) or "
-                   "'paper' (bare eq. 18)", default="compensated")
+                   "'paper' (bare eq. 18)")
     compensation_cos_min: float = doc(
-        "saturation of the friction compensation: |cos phi| is floored at this value, 1",
-        default=0.2)
+        "saturation of the friction compensation: |cos phi| is floored at this value, 1")
     energy_bias: float = doc(
-        "compensated law: target E_d + this fraction of the energy range 2 m g l, 1",
-        default=0.01)
+        "compensated law: target E_d + this fraction of the energy range 2 m g l, 1")
     bleed_window_rad: float = doc(
-        "compensated law: angle before the goal over which the gripper bleeds the bias, rad",
-        default=math.radians(20.0))
+        "compensated law: angle before the goal over which the gripper bleeds the bias, rad")
     slip_model: str = doc("linear-slip model of eq. (10)-(11), as the simulator's: "
-                          "'physical' (m (a_COM - g)) or 'paper' (m a_COM)", default="physical")
-    grip_margin: float = doc("factor on the eq. (11) grip force during the swing, 1",
-                             default=1.0)
-    accel_limit: float = doc("limit on |pivot acceleration| commanded, m/s^2", default=40.0)
-    brake_decel: float = doc("largest pivot deceleration of the brake (line 12), m/s^2",
-                             default=20.0)
-    clamp_margin: float = doc("factor on |tau_t|/gamma of the clamp force (line 11), 1",
-                              default=1.2)
+                          "'physical' (m (a_COM - g)) or 'paper' (m a_COM)")
+    grip_margin: float = doc("factor on the eq. (11) grip force during the swing, 1")
+    accel_limit: float = doc("limit on |pivot acceleration| commanded, m/s^2")
+    brake_decel: float = doc("largest pivot deceleration of the brake (line 12), m/s^2")
+    clamp_margin: float = doc("factor on |tau_t|/gamma of the clamp force (line 11), 1")
     max_normal_force: float = doc(
-        "largest per-jaw normal force commanded (the simulator clips at its own), N",
-        default=100.0)
-    stick_velocity: float = doc("|theta_dot| below which the bar counts as stuck, rad/s",
-                                default=0.01)
+        "largest per-jaw normal force commanded (the simulator clips at its own), N")
+    stick_velocity: float = doc("|theta_dot| below which the bar counts as stuck, rad/s")
     escape_tolerance: float = doc(
-        "after the catch, |theta - theta_d| beyond which the clamp has lost the bar, rad",
-        default=math.radians(2.0))
-    rest_velocity: float = doc("|pivot velocity| below which the arm counts as at rest, m/s",
-                               default=1e-4)
-    control_period_s: float = doc("control period (one lockstep step), s", default=0.001)
+        "after the catch, |theta - theta_d| beyond which the clamp has lost the bar, rad")
+    rest_velocity: float = doc("|pivot velocity| below which the arm counts as at rest, m/s")
+    control_period_s: float = doc("control period (one lockstep step), s")
     lost_state_periods: float = doc(
-        "a state later than this many control periods after the previous one is lost, 1",
-        default=1.5)
-    timeout_s: float = doc("sim time from the impact to the catch before aborting, s",
-                           default=3.0)
-    settle_timeout_s: float = doc("sim time from the catch to DONE before aborting, s",
-                                  default=2.0)
+        "a state later than this many control periods after the previous one is lost, 1")
+    timeout_s: float = doc("sim time from the impact to the catch before aborting, s")
+    settle_timeout_s: float = doc("sim time from the catch to DONE before aborting, s")
     min_energy_gap: float = doc(
-        "pitch selection: least |E_d - E_o| as a fraction of the energy range 2 m g l, 1",
-        default=0.05)
+        "pitch selection: least |E_d - E_o| as a fraction of the energy range 2 m g l, 1")
     reach_limit_m: float = doc(
         "pitch selection: largest horizontal pivot excursion |x - x_0| either way, m "
-        "(UR5 at the simulator's default pivot: 0.37 m to the singularity margin)",
-        default=0.35)
-    pitch_step_rad: float = doc("pitch selection: candidate grid spacing, rad",
-                                default=math.radians(5.0))
-    pitch_rollouts: int = doc("pitch selection: model rollouts tried at most, 1", default=72)
+        "(UR5 at the simulator's default pivot: 0.37 m to the singularity margin)")
+    pitch_step_rad: float = doc("pitch selection: candidate grid spacing, rad")
+    pitch_rollouts: int = doc("pitch selection: model rollouts tried at most, 1")
     estimator: str = doc(
         "state estimate fed to Algorithm 1: 'none' (the measured state as is) or 'ekf' "
-        "(extended Kalman filter on (phi, phi_dot) with the eq. (3) model, see estimator)",
-        default="none")
-    estimator_theta_std: float = doc("EKF: std of the measured theta, rad", default=1e-3)
+        "(extended Kalman filter on (phi, phi_dot) with the eq. (3) model, see estimator)")
+    estimator_theta_std: float = doc("EKF: std of the measured theta, rad")
     estimator_rate_std: float = doc(
         "EKF: std of the measured theta_dot it fuses (0 = theta_dot is not used, only "
-        "theta), rad/s", default=0.0)
+        "theta), rad/s")
     estimator_accel_std: float = doc(
         "EKF: process noise, std of the unmodelled angular acceleration held over a control "
-        "period, rad/s^2", default=20.0)
+        "period, rad/s^2")
     estimator_disturbance_std: float = doc(
         "EKF: random-walk intensity of the estimated disturbance acceleration that absorbs "
-        "model errors (0 = no disturbance state), rad/s^2 per sqrt(s)", default=10.0)
+        "model errors (0 = no disturbance state), rad/s^2 per sqrt(s)")
     estimator_latency_s: float = doc(
         "EKF: known sensing latency, predicted through with the commands sent since "
-        "(a whole number of control periods), s", default=0.0)
+        "(a whole number of control periods), s")
 
     def __post_init__(self) -> None:
         require_positive(

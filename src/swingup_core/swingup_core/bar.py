@@ -24,13 +24,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swingup_core.params import doc, require_positive
+from swingup_core.params import doc, require_positive, shipped
 
 #: Standard gravity (m/s^2); the simulator reads its own value from config.
 G0 = 9.81
 
 
 @dataclass(frozen=True)
+@shipped("bar.yaml", "bar.")
 class BarParams:
     """Physical properties of the pinched object and its contact (SI units).
 
@@ -38,13 +39,13 @@ class BarParams:
     not given in the paper, so a static coefficient 20 % above the kinetic ``nu`` is assumed.
     """
 
-    mass: float = doc("bar mass m, kg", default=0.171)
-    inertia_com: float = doc("bar moment of inertia I about its COM, kg m^2", default=7.7e-5)
-    com_offset: float = doc("distance l from the pivot to the COM, m", default=0.08)
-    nu: float = doc("kinetic torsional friction coefficient nu, m (N m per N)", default=0.0015)
-    gamma: float = doc("static torsional friction coefficient gamma, m (N m per N)", default=0.0018)
-    mu: float = doc("linear (tangential) friction coefficient mu, dimensionless", default=0.8)
-    gravity: float = doc("gravitational acceleration g, m/s^2", default=G0)
+    mass: float = doc("bar mass m, kg")
+    inertia_com: float = doc("bar moment of inertia I about its COM, kg m^2")
+    com_offset: float = doc("distance l from the pivot to the COM, m")
+    nu: float = doc("kinetic torsional friction coefficient nu, m (N m per N)")
+    gamma: float = doc("static torsional friction coefficient gamma, m (N m per N)")
+    mu: float = doc("linear (tangential) friction coefficient mu, dimensionless")
+    gravity: float = doc("gravitational acceleration g, m/s^2")
 
     def __post_init__(self) -> None:
         require_positive(

@@ -48,17 +48,20 @@ def read(node: Node, cls: type[T], prefix: str = "") -> T:
 def guard(node: Node, groups: dict[str, type]) -> None:
     """Refuse run-time parameter changes that would make a group invalid.
 
-    ``groups`` maps a prefix to its dataclass. A change is checked against the whole group
-    (a value is only valid together with its siblings, e.g. gamma >= nu).
+    ``groups`` maps a prefix to its dataclass (``""`` for a node's own unprefixed group).
+    A change is checked against the whole group (a value is only valid together with its
+    siblings, e.g. gamma >= nu), with the dataclass's validation, so a bad value is refused
+    with the same one-line reason as in a parameter file.
     """
 
     def check(params: list[Any]) -> SetParametersResult:
         for prefix, cls in groups.items():
-            changed = {p.name: p.value for p in params if p.name.startswith(prefix)}
+            names = [prefix + f.name for f in dataclasses.fields(cls)]
+            changed = {p.name: p.value for p in params if p.name in names}
             if not changed:
                 continue
-            names = [prefix + f.name for f in dataclasses.fields(cls)]
-            current = {n: node.get_parameter(n).value for n in names}
+            # (while a group is being declared, its later fields are not there yet)
+            current = {n: node.get_parameter(n).value for n in names if node.has_parameter(n)}
             try:
                 build(cls, {**current, **changed}, prefix)
             except ConfigError as exc:
@@ -66,6 +69,50 @@ def guard(node: Node, groups: dict[str, type]) -> None:
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(check)
+
+
+def parameter_values(names: list[str], values: list[Any]) -> dict[str, Any]:
+    """``{name: value}`` of a GetParameters response (``rcl_interfaces/msg/ParameterValue``
+    in the order of ``names``); a parameter the node does not have (NOT_SET) is left out."""
+    from rcl_interfaces.msg import ParameterType
+    from rclpy.parameter import parameter_value_to_python
+
+    return {name: parameter_value_to_python(value)
+            for name, value in zip(names, values, strict=True)
+            if value.type != ParameterType.PARAMETER_NOT_SET}
+
+
+def fetch(node: Node, target: str, groups: dict[str, type], timeout_s: float = 5.0
+          ) -> dict[str, Any]:
+    """The live parameters of another node, built into its validated dataclasses.
+
+    ``groups`` maps a prefix to a dataclass, e.g. ``{"controller.": ControllerConfig,
+    "bar.": BarParams}``; returns ``{prefix: instance}``. Asks ``/<target>/get_parameters``,
+    so a ``ros2 param set`` on ``target`` is what the next call sees (only the node that
+    owns a parameter resolves it). ``node`` must be spun by an executor on another thread
+    (the call waits on the response's future). Raises :class:`ConfigError` with one line
+    if the node does not answer, lacks a parameter, or holds an invalid set.
+    """
+    from rcl_interfaces.srv import GetParameters
+
+    names = [prefix + f.name for prefix, cls in groups.items() for f in dataclasses.fields(cls)]
+    service = f"/{target.lstrip('/')}/get_parameters"
+    client = node.create_client(GetParameters, service)
+    try:
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise ConfigError(f"{service} did not appear within {timeout_s:g} s")
+        done = threading.Event()
+        future = client.call_async(GetParameters.Request(names=names))
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout_s) or future.result() is None:
+            raise ConfigError(f"{service} did not answer within {timeout_s:g} s")
+        values = parameter_values(names, list(future.result().values))
+    finally:
+        node.destroy_client(client)
+    missing = [n for n in names if n not in values]
+    if missing:
+        raise ConfigError(f"node {target} has no parameter(s) {', '.join(missing)}")
+    return {prefix: build(cls, values, prefix) for prefix, cls in groups.items()}
 
 
 def init_or_exit(node_name: str, args: list[str] | None = None) -> None:

@@ -10,43 +10,29 @@ Unknown ``bar.*`` / ``sim.*`` keys are refused, so a typo in a file is not silen
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from swingup_core.bar import BarParams
-from swingup_core.params import ConfigError, build, load_files
+from swingup_core.params import CONFIG_ENV, ConfigError, build, load_files
+from swingup_core.params import config_dir as package_config_dir
 from swingup_sim.simulator import SimConfig
 
 NODE_NAME = "simulator"
 BAR_PREFIX = "bar."
 SIM_PREFIX = "sim."
-#: Set to a directory to read ``bar.yaml`` and ``sim.yaml`` from there instead.
-CONFIG_ENV = "SWINGUP_CONFIG_DIR"
+__all__ = ["CONFIG_ENV", "ConfigError", "config_dir", "default_files", "load_config"]
 
 
 def config_dir() -> Path:
-    """The ``config/`` directory: $SWINGUP_CONFIG_DIR, the source tree, or the install's share.
-
-    In the source tree (and a ``--symlink-install`` workspace) this module sits at
-    ``src/swingup_sim/swingup_sim/``; in a plain install at
-    ``<prefix>/lib/python3.X/site-packages/swingup_sim/`` with the files installed to
-    ``<prefix>/share/swingup_sim/config``.
-    """
-    if os.environ.get(CONFIG_ENV):
-        return Path(os.environ[CONFIG_ENV])
-    here = Path(__file__).resolve()
-    candidates = (here.parents[3] / "config", here.parents[4] / "share" / "swingup_sim" / "config")
-    for candidate in candidates:
-        if (candidate / "sim.yaml").is_file():
-            return candidate
-    tried = ", ".join(map(str, candidates))
-    raise ConfigError(f"no config directory with sim.yaml found (tried {tried})")
+    """The directory of ``sim.yaml``: $SWINGUP_CONFIG_DIR, the source tree's ``config/``, or
+    the install's ``share/swingup_sim/config`` (:func:`swingup_core.params.config_dir`)."""
+    return package_config_dir("swingup_sim", "sim.yaml")
 
 
 def default_files() -> list[Path]:
-    """``bar.yaml`` then ``sim.yaml`` from :func:`config_dir`."""
-    root = config_dir()
-    return [root / "bar.yaml", root / "sim.yaml"]
+    """The shipped ``bar.yaml`` (swingup_core's) then ``sim.yaml`` (swingup_sim's)."""
+    return [package_config_dir("swingup_core", "bar.yaml") / "bar.yaml",
+            config_dir() / "sim.yaml"]
 
 
 def load_config(

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from swingup_core.bar import BarParams, energy
-from swingup_core.params import doc, require_non_negative
+from swingup_core.params import doc, require_non_negative, shipped
 
 #: Mismatch fields -> the BarParams field they scale.
 MISMATCH_FIELDS = {
@@ -51,6 +51,7 @@ _WHOLE = 1e-6
 
 
 @dataclass(frozen=True)
+@shipped("imperfections.yaml", "imperfections.")
 class Imperfections:
     """What the plant and the controller's model get wrong; every field 0 = off (SI units).
 
@@ -59,34 +60,25 @@ class Imperfections:
     """
 
     mass_error: float = doc(
-        "controller's bar mass m = true x (1 + this): model mismatch, fraction, 1", default=0.0)
+        "controller's bar mass m = true x (1 + this): model mismatch, fraction, 1")
     inertia_error: float = doc(
-        "controller's bar inertia I = true x (1 + this): model mismatch, fraction, 1",
-        default=0.0)
+        "controller's bar inertia I = true x (1 + this): model mismatch, fraction, 1")
     com_offset_error: float = doc(
-        "controller's COM offset l = true x (1 + this): model mismatch, fraction, 1",
-        default=0.0)
+        "controller's COM offset l = true x (1 + this): model mismatch, fraction, 1")
     nu_error: float = doc(
-        "controller's kinetic torsional friction nu = true x (1 + this), fraction, 1",
-        default=0.0)
-    theta_noise_std: float = doc("std of white Gaussian noise on the measured theta, rad",
-                                 default=0.0)
+        "controller's kinetic torsional friction nu = true x (1 + this), fraction, 1")
+    theta_noise_std: float = doc("std of white Gaussian noise on the measured theta, rad")
     theta_dot_noise_std: float = doc(
-        "std of white Gaussian noise on the measured theta_dot, rad/s", default=0.0)
+        "std of white Gaussian noise on the measured theta_dot, rad/s")
     latency_s: float = doc(
-        "sensing latency of theta and theta_dot, a whole number of control periods, s",
-        default=0.0)
+        "sensing latency of theta and theta_dot, a whole number of control periods, s")
     force_delay_s: float = doc(
-        "pure delay of the gripper's normal force, a whole number of control periods, s",
-        default=0.0)
+        "pure delay of the gripper's normal force, a whole number of control periods, s")
     force_lag_s: float = doc(
-        "time constant of the gripper's first-order force response (after the delay), s",
-        default=0.0)
+        "time constant of the gripper's first-order force response (after the delay), s")
     accel_limit: float = doc(
-        "largest |pivot acceleration| the arm realises, commands are clipped (0 = none), m/s^2",
-        default=0.0)
-    seed: int = doc("seed of the noise generator (the k-th reset draws from (seed, k)), 1",
-                    default=0)
+        "largest |pivot acceleration| the arm realises, commands are clipped (0 = none), m/s^2")
+    seed: int = doc("seed of the noise generator (the k-th reset draws from (seed, k)), 1")
 
     def __post_init__(self) -> None:
         require_non_negative(self, "theta_noise_std", "theta_dot_noise_std", "latency_s",

@@ -85,7 +85,7 @@ import pinocchio as pin
 from swingup_core import arm as arm_model
 from swingup_core.bar import BarParams, energy, goal_energy
 from swingup_core.friction import Contact, joint_friction, linear_capacity, stop_at_zero
-from swingup_core.params import doc, require_non_negative, require_positive
+from swingup_core.params import doc, require_non_negative, require_positive, shipped
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Velocity (m/s, rad/s) below which the arm and the bar count as at rest.
@@ -97,52 +97,38 @@ class WorkspaceError(RuntimeError):
 
 
 @dataclass(frozen=True)
+@shipped("sim.yaml", "sim.")
 class SimConfig:
     """Simulator settings (SI units). Loaded from ``config/sim.yaml`` under ``sim.``."""
 
-    physics_dt: float = doc("physics substep, s", default=1e-4)
-    control_dt: float = doc("control period (one step), s; a multiple of physics_dt", default=1e-3)
+    physics_dt: float = doc("physics substep, s")
+    control_dt: float = doc("control period (one step), s; a multiple of physics_dt")
     karnopp_epsilon: float = doc(
-        "half-width of Karnopp's stick band |theta_dot| <= epsilon, rad/s", default=1e-3
-    )
+        "half-width of Karnopp's stick band |theta_dot| <= epsilon, rad/s")
     friction_enabled: bool = doc(
         "kinetic torsional friction while the bar slips (eq. 5); false = none (the paper's "
-        "eq. 15 assumption), the jaws still hold and clamp it (static friction, eq. 4)",
-        default=True,
-    )
+        "eq. 15 assumption), the jaws still hold and clamp it (static friction, eq. 4)")
     physical_reaction: bool = doc(
-        "linear slip checks m (a_COM - g) (true) or the paper's eq. (10) m a_COM (false)",
-        default=True,
-    )
-    gripper_length: float = doc("tool0 to the pivot (jaw centre) along the gripper axis, m",
-                                default=0.1)
+        "linear slip checks m (a_COM - g) (true) or the paper's eq. (10) m a_COM (false)")
+    gripper_length: float = doc("tool0 to the pivot (jaw centre) along the gripper axis, m")
     auto_pivot: bool = doc(
         "start the pivot farthest from the singular reach, arm.default_pivot (true), or at "
-        "pivot_x/pivot_z (false)",
-        default=True,
-    )
-    pivot_x: float = doc("initial pivot x when auto_pivot is false, m", default=0.55)
-    pivot_z: float = doc("initial pivot z when auto_pivot is false, m", default=0.0)
-    kp_vertical: float = doc("PD stiffness on the pivot height error, 1/s^2", default=2500.0)
-    kd_vertical: float = doc("PD damping on the pivot vertical velocity, 1/s", default=100.0)
-    kp_pitch: float = doc("PD stiffness on the gripper pitch error, 1/s^2", default=2500.0)
-    kd_pitch: float = doc("PD damping on the gripper pitch rate, 1/s", default=100.0)
+        "pivot_x/pivot_z (false)")
+    pivot_x: float = doc("initial pivot x when auto_pivot is false, m")
+    pivot_z: float = doc("initial pivot z when auto_pivot is false, m")
+    kp_vertical: float = doc("PD stiffness on the pivot height error, 1/s^2")
+    kd_vertical: float = doc("PD damping on the pivot vertical velocity, 1/s")
+    kp_pitch: float = doc("PD stiffness on the gripper pitch error, 1/s^2")
+    kd_pitch: float = doc("PD damping on the gripper pitch rate, 1/s")
     brake_deceleration: float = doc(
-        "safe state: horizontal pivot deceleration used to bring the arm to rest, m/s^2",
-        default=10.0,
-    )
+        "safe state: horizontal pivot deceleration used to bring the arm to rest, m/s^2")
     max_normal_force: float = doc(
-        "largest per-jaw normal force the gripper applies (commands are clipped), N",
-        default=100.0,
-    )
+        "largest per-jaw normal force the gripper applies (commands are clipped), N")
     singularity_margin: float = doc(
-        "closest the wrist may come to a singular boundary of its reach, m", default=0.02
-    )
+        "closest the wrist may come to a singular boundary of its reach, m")
     torque_limit_scale: float = doc(
         "arm joint torques are clipped to this fraction of the URDF effortLimit before the "
-        "forward dynamics (0 = no limit, the ideal computed-torque arm; 1 = the UR5's), 1",
-        default=0.0,
-    )
+        "forward dynamics (0 = no limit, the ideal computed-torque arm; 1 = the UR5's), 1")
 
     def __post_init__(self) -> None:
         require_positive(

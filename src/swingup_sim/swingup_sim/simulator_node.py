@@ -62,7 +62,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from swingup_core import arm as arm_model
 from swingup_core import ros_params
 from swingup_core.bar import BarParams
-from swingup_core.params import ConfigError, doc, require_positive
+from swingup_core.params import ConfigError, doc, require_positive, shipped
 from swingup_interfaces.msg import GripperCommand, ObjectState
 from swingup_interfaces.srv import ResetSim
 from swingup_sim.imperfections import Imperfections, ImperfectPlant
@@ -87,31 +87,24 @@ MAX_CATCH_UP = 20
 
 
 @dataclass(frozen=True)
+@shipped("sim.yaml")
 class NodeConfig:
     """The node's own settings (``config/sim.yaml``, no prefix)."""
 
     lockstep: bool = doc(
-        "advance only on the command answering the last state (false: free-run)", default=True
-    )
+        "advance only on the command answering the last state (false: free-run)")
     real_time_factor: float = doc(
-        "free-running mode: sim seconds per wall second, dimensionless", default=1.0
-    )
+        "free-running mode: sim seconds per wall second, dimensionless")
     command_timeout: float = doc(
-        "wall time without a valid command, while in motion, before the safe stop, s",
-        default=0.5,
-    )
+        "wall time without a valid command, while in motion, before the safe stop, s")
     republish_period: float = doc(
-        "wall period of re-publishing the state while waiting for a command, s", default=0.1
-    )
-    marker_decimation: int = doc("publish the markers every this many steps (33: 30 Hz), steps",
-                                 default=33)
+        "wall period of re-publishing the state while waiting for a command, s")
+    marker_decimation: int = doc("publish the markers every this many steps (33: 30 Hz), steps")
     initial_theta: float = doc(
-        "first episode's bar angle relative to the gripper, rad", default=math.radians(80.0)
-    )
-    initial_pitch: float = doc("first episode's gripper pitch, rad", default=math.radians(130.0))
+        "first episode's bar angle relative to the gripper, rad")
+    initial_pitch: float = doc("first episode's gripper pitch, rad")
     initial_theta_goal: float = doc(
-        "first episode's goal angle, rad (NaN: none)", default=math.radians(-110.0)
-    )
+        "first episode's goal angle, rad (NaN: none)")
 
     def __post_init__(self) -> None:
         require_positive(self, "real_time_factor", "command_timeout", "republish_period")
@@ -144,6 +137,8 @@ class SimulatorNode(Node):
         first = int(time.time() * 10.0) % 2**31
         self.sim = Simulator(self.bar, self.cfg, first_episode=first)
         self.sim = self._imperfect(self.sim)  # imperfections.*: all off by default
+        ros_params.guard(self, {"bar.": BarParams, "sim.": SimConfig, "": NodeConfig,
+                                "imperfections.": Imperfections})  # a bad value: why
         n = self.node_cfg
         try:
             state = self.sim.reset(n.initial_theta, n.initial_pitch, n.initial_theta_goal)

@@ -36,7 +36,7 @@ from swingup_controller.request import RegraspPlan, RequestError, plan
 from swingup_core import arm as arm_model
 from swingup_core import ros_params
 from swingup_core.bar import BarParams
-from swingup_core.params import doc, require_positive
+from swingup_core.params import doc, require_positive, shipped
 from swingup_interfaces.action import Regrasp as RegraspAction
 from swingup_interfaces.msg import GripperCommand, ObjectState
 from swingup_interfaces.srv import ArmController, Regrasp, ResetSim
@@ -56,27 +56,24 @@ PHASE_NAMES = {
 
 
 @dataclass(frozen=True)
+@shipped("supervisor.yaml")
 class SupervisorConfig:
     """The supervisor's own parameters (wall-clock guards and episode recording)."""
 
-    record_episodes: bool = doc("record each regrasp as its own bag via bag_recorder",
-                                default=True)
-    bag_dir: str = doc("directory for episode bags (relative to the working dir)",
-                       default="bags")
+    record_episodes: bool = doc("record each regrasp as its own bag via bag_recorder")
+    bag_dir: str = doc("directory for episode bags (relative to the working dir)")
     first_bag_path: str = doc("exact bag directory of the first episode (scripts/demo --bag); "
-                              "later episodes are named under bag_dir", default="")
-    service_wait_wall_s: float = doc("wall time to wait for a service to answer, s",
-                                     default=10.0)
+                              "later episodes are named under bag_dir")
+    service_wait_wall_s: float = doc("wall time to wait for a service to answer, s")
     stall_wall_s: float = doc("wall time without a new state or command before the "
-                              "regrasp is aborted as stalled, s", default=5.0)
+                              "regrasp is aborted as stalled, s")
     settle_margin_s: float = doc("sim time beyond timeout + settle before the supervisor "
-                                 "aborts on its own, s", default=1.0)
+                                 "aborts on its own, s")
     bag_tail_wall_s: float = doc("wall time without a new simulator step after the regrasp "
-                                 "ends before its bag is closed, s", default=0.05)
+                                 "ends before its bag is closed, s")
     bag_tail_max_wall_s: float = doc("longest wait for that quiet before the bag is closed "
-                                     "anyway, s", default=2.0)
-    feedback_every: int = doc("action feedback every this many control steps, 1",
-                              default=10)
+                                     "anyway, s")
+    feedback_every: int = doc("action feedback every this many control steps, 1")
 
     def __post_init__(self) -> None:
         require_positive(self, "service_wait_wall_s", "stall_wall_s", "settle_margin_s",
@@ -174,6 +171,8 @@ class Supervisor(Node):
         # The arm's kinematic model (as a real cell would have its robot's): where the
         # pivot can travel at a pitch, so that the swing is placed to fit (request.plan).
         self.sim_cfg = ros_params.declare(self, SimConfig, "sim.")
+        ros_params.guard(self, {"": SupervisorConfig, "bar.": BarParams,
+                                "controller.": ControllerConfig, "sim.": SimConfig})
         self.geometry = arm_model.build_arm(self.bar, self.sim_cfg.gripper_length).geometry
         self._busy = threading.Lock()
         self._regrasps = 0  # regrasps run by this supervisor (names the episode bags)

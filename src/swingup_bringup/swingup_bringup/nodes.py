@@ -1,0 +1,94 @@
+"""How each node of the graph starts: the one table the launch file and ``scripts/`` read.
+
+Pure Python (no launch, no rclpy): ``launch/swingup.launch.py`` turns it into launch_ros
+``Node`` actions (parameter files from each owner's ``share/<pkg>/config``), and
+``scripts/lib/graph.py`` into command lines (parameter files from the checkout's
+``config/``). Both apply the same profiles, so ``ros2 launch ... friction:=false``,
+``scripts/demo --friction off`` and the tests' frictionless graph mean the same thing.
+
+A node started with no parameter file at all runs on the same values (every parameter is
+declared with its default from the shipped file, ``swingup_core.params.shipped``); the files
+are passed so that an edited copy, or the checkout's ``config/`` over an older install, wins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+#: Parameter file -> the package that owns and installs it (``share/<pkg>/config``).
+CONFIG_OWNER: dict[str, str] = {
+    "bar.yaml": "swingup_core",
+    "sim.yaml": "swingup_sim",
+    "imperfections.yaml": "swingup_sim",
+    "controller.yaml": "swingup_controller",
+    "supervisor.yaml": "swingup_supervisor",
+    "recorder.yaml": "mcap_recorder",
+}
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node: ``ros2 run <package> <executable>`` with ``files`` in this order."""
+
+    package: str
+    executable: str
+    files: tuple[str, ...]
+
+
+#: node name -> how it starts; the launch file starts them in this order.
+NODES: dict[str, NodeSpec] = {
+    "simulator": NodeSpec("swingup_sim", "simulator",
+                          ("bar.yaml", "sim.yaml", "imperfections.yaml")),
+    "controller": NodeSpec("swingup_controller", "controller", ("bar.yaml", "controller.yaml")),
+    "bag_recorder": NodeSpec("mcap_recorder", "bag_recorder", ("recorder.yaml",)),
+    "supervisor": NodeSpec("swingup_supervisor", "supervisor",
+                           ("bar.yaml", "sim.yaml", "controller.yaml", "supervisor.yaml")),
+}
+
+#: profile -> node -> parameter overrides, applied after the files.
+PROFILES: dict[str, dict[str, dict[str, Any]]] = {
+    # The paper's eq. (15) assumption on both sides: the simulator drags nothing on a
+    # slipping bar, and the controller runs the bare law (18), since the friction
+    # compensation and the bleed need friction to act on (with the compensated law the
+    # README's first case aborts at the edge of the arm's reach).
+    "friction_off": {
+        "simulator": {"sim.friction_enabled": False},
+        "controller": {"controller.law": "paper"},
+    },
+}
+
+
+def overrides(node: str, profiles: tuple[str, ...] | list[str] = ()) -> dict[str, Any]:
+    """The parameter overrides of ``node`` under ``profiles`` (later profiles win)."""
+    unknown = [p for p in profiles if p not in PROFILES]
+    if unknown:
+        raise ValueError(f"unknown profile(s) {', '.join(unknown)}; known: "
+                         f"{', '.join(PROFILES)}")
+    merged: dict[str, Any] = {}
+    for profile in profiles:
+        merged.update(PROFILES[profile].get(node, {}))
+    return merged
+
+
+def friction_profiles(friction: bool | str) -> tuple[str, ...]:
+    """The profiles of the launch file's ``friction`` argument (``true``/``false``) and of
+    ``scripts/demo --friction on|off``."""
+    text = str(friction).strip().lower()
+    if text in ("true", "on", "1"):
+        return ()
+    if text in ("false", "off", "0"):
+        return ("friction_off",)
+    raise ValueError(f"friction must be true or false, got {friction!r}")
+
+
+def ros_value(value: Any) -> str:
+    """``value`` as the right-hand side of a ``-p name:=value`` (YAML: true, not True)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+def param_args(node: str, profiles: tuple[str, ...] | list[str] = ()) -> list[str]:
+    """``["name:=value", ...]`` of ``node``'s profile overrides, for ``-p``."""
+    return [f"{name}:={ros_value(value)}" for name, value in overrides(node, profiles).items()]
