@@ -7,6 +7,7 @@ from pathlib import Path
 from conftest import ros_env
 from graph import Graph  # scripts/lib, on sys.path via conftest
 
+from swingup_bringup.nodes import friction_profiles
 from swingup_supervisor.regrasp_client import as_dict, build_request, call
 
 
@@ -17,9 +18,9 @@ def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
     test's, never the checkout's ``bags/``)."""
     graph = Graph(log_dir=log_dir, env=env or ros_env())
     try:
-        graph.start("simulator", params=[f"sim.friction_enabled:={str(friction).lower()}"])
-        # Without friction the paper's bare law: the compensation and the bleed need it.
-        graph.start("controller", params=[] if friction else ["controller.law:=paper"])
+        profiles = friction_profiles(friction)  # the node table's friction_off, or none
+        graph.start("simulator", profiles=profiles)
+        graph.start("controller", profiles=profiles)
         bags = [f"bag_dir:={bag_dir or log_dir / 'bags'}"]
         graph.start("supervisor", params=[f"record_episodes:={str(record).lower()}", *bags])
     except BaseException:

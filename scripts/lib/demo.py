@@ -20,6 +20,7 @@ from pathlib import Path
 import rclpy
 from graph import Graph
 
+from swingup_bringup.nodes import friction_profiles
 from swingup_supervisor.regrasp_client import as_dict, build_request, call, describe
 
 PAPER_CASE = (80.0, -110.0, 130.0)
@@ -58,10 +59,11 @@ def _raise_interrupt(_sig: int, _frame: object) -> None:
 
 
 def start_graph(graph: Graph, args: argparse.Namespace) -> None:
-    friction = "true" if args.friction == "on" else "false"
-    graph.start("simulator", params=[f"sim.friction_enabled:={friction}"])
-    # Without friction the paper's bare law: the compensation and the bleed need friction.
-    graph.start("controller", params=[] if args.friction == "on" else ["controller.law:=paper"])
+    # --friction off is the node table's friction_off profile (as the launch file's
+    # friction:=false): no kinetic friction in the simulator and the paper's bare law.
+    profiles = friction_profiles(args.friction)
+    graph.start("simulator", profiles=profiles)
+    graph.start("controller", profiles=profiles)
     if not args.no_bag:
         graph.start("bag_recorder")
     sup_params = [f"record_episodes:={'false' if args.no_bag else 'true'}"]
