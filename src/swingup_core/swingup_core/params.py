@@ -123,11 +123,6 @@ class _ShippedDefault:
             raise ConfigError(f"{self.file} of {self.package}: {exc}") from None
 
 
-def defaults(cls: type[T], prefix: str = "") -> dict[str, Any]:
-    """Flat ``{prefix + field: default}`` of a parameter dataclass (the shipped values)."""
-    return as_dict(cls(), prefix)
-
-
 def load_yaml(path: str | Path, node_name: str | None) -> dict[str, Any]:
     """The ``ros__parameters`` of ``node_name`` in a ROS parameter file, merged with ``/**``
     (``None``: the ``/**`` section only).
