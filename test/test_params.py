@@ -279,7 +279,7 @@ def bare_nodes(tmp_path_factory: pytest.TempPathFactory):
     for node in started.values():
         node.stop()
         sys.stderr.write(f"--- {node.name} log (last 20 lines) ---\n")
-        sys.stderr.write("\n".join(node.log().splitlines()[-20:]) + "\n")
+        sys.stderr.write("\n".join(node.log_path.read_text().splitlines()[-20:]) + "\n")
 
 
 def _call(client, srv_type, service: str, request, timeout: float = 60.0):
