@@ -5,48 +5,102 @@
   advances only when the command for its current step arrives. A re-published state (same
   episode and step) gets the same command again, without advancing the state machine
   (``RegraspController.update`` caches it);
-- serves ``/swingup/controller/arm`` (swingup_interfaces/srv/ArmController) and
-  ``/swingup/controller/cancel`` (std_srvs/srv/Trigger).
+- serves the action ``/swingup/controller/execute`` (swingup_interfaces/action/
+  ExecuteRegrasp): the goal arms one regrasp, the feedback is the phase on each change, the
+  result is the regrasp's Record with a typed :class:`~swingup_controller.outcome.Verdict`.
+  Cancelling the goal aborts the regrasp (the bar is clamped and the arm braked at once:
+  the next command is ABORTED's hold). A refused goal (busy, a bad field) is accepted and
+  ends at once with outcome REFUSED and the reason, so the client always gets a code;
+- publishes ``/swingup/controller/phase`` (ControllerPhase, reliable, transient local,
+  depth 1) on each phase change: a late subscriber gets the current phase only.
 
 Parameters: ``swingup_controller.config.ControllerConfig`` (config/controller.yaml) and
 the bar, ``bar.*`` (config/bar.yaml), declared with their descriptions. A bad value ends
 the node with a one-line error and a non-zero exit. Parameters changed at run time are
-validated, and take effect at the next arm. All QoS: reliable, depth 10. The state callback
-is the 1 kHz loop: no logging in it except on a phase change; the node spins on rclpy's
-EventsExecutor (:func:`swingup_core.ros_params.spin_events`), several times cheaper per
-message than ``rclpy.spin``.
+validated, and take effect at the next goal. The 1 kHz topics: reliable, depth 10. The
+state callback is the 1 kHz loop: no logging in it except on a phase change; the node spins
+on rclpy's EventsExecutor (:func:`swingup_core.ros_params.spin_events`), several times
+cheaper per message than ``rclpy.spin``. The action server works there: a goal is armed in
+its accepted callback and executed (its result returned) when the regrasp ends, so no
+coroutine waits in the executor (see ``_on_accepted``).
 """
 
 from __future__ import annotations
 
-import json
+import functools
 import math
 import sys
+from dataclasses import dataclass, field
 from typing import Any
 
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import String
-from std_srvs.srv import Trigger
 
-from swingup_controller.algorithm import Phase, RegraspGoal
+from swingup_controller.algorithm import Phase, Record, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import make_controller
+from swingup_controller.outcome import Reason, Verdict
 from swingup_core import ros_params
 from swingup_core.bar import BarParams
 from swingup_core.params import ConfigError
 from swingup_core.ros_params import declare, guard, read
-from swingup_interfaces.msg import GripperCommand, ObjectState
-from swingup_interfaces.srv import ArmController
+from swingup_interfaces.action import ExecuteRegrasp
+from swingup_interfaces.msg import ControllerPhase, GripperCommand, ObjectState, RegraspOutcome
 
+EXECUTE_ACTION = "/swingup/controller/execute"
+PHASE_TOPIC = "/swingup/controller/phase"
 QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                  depth=10)
+#: The phase topic: a late subscriber gets the current phase, not a history (issue 15.9).
+LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                     depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Parameters every node has, besides the declared groups.
 _BUILTIN = ("use_sim_time",)
+_ENDED = (Phase.DONE, Phase.ABORTED)
+
+#: Algorithm 1's abort reasons (``Record.reason``, algorithm.py) -> codes, by the words
+#: algorithm.py starts them with. Only until its Record carries a code of its own; a reason
+#: not listed here is OTHER (test_ctrl_node checks each abort path the algorithm has).
+_ABORT_CODES: tuple[tuple[str, Reason], ...] = (
+    ("cancelled", Reason.CANCELED),
+    ("lost state", Reason.LOST_STATE),
+    ("linear slip", Reason.LINEAR_SLIP),
+    ("timeout: no catch", Reason.NO_CATCH),
+    ("timeout: not at rest", Reason.NOT_SETTLED),
+    ("the clamp lost the bar", Reason.CLAMP_LOST),
+    ("the bar slipped during the brake", Reason.CLAMP_LOST),
+)
 
 
-def _finite(value: float) -> float | None:
-    return value if math.isfinite(value) else None
+def verdict(record: Record) -> Verdict:
+    """The typed outcome of an ended regrasp (DONE: success, ABORTED: failed, with a code).
+
+    A pitch mismatch aborts at the first state, before anything moved: a refused request.
+    """
+    if record.phase == Phase.DONE:
+        return Verdict.success(
+            f"regrasped to {record.theta_final:.4f} rad, caught at {record.catch_time:.3f} s")
+    reason = record.reason
+    code = getattr(record, "code", None)  # once algorithm.py records the code itself
+    if isinstance(code, Reason) and code != Reason.NONE:
+        return (Verdict.failed if code.is_failure else Verdict.refused)(code, reason)
+    if reason.startswith("pitch mismatch"):
+        return Verdict.refused(Reason.BAD_REQUEST, reason)
+    for prefix, code in _ABORT_CODES:
+        if reason.startswith(prefix):
+            return Verdict.failed(code, reason)
+    return Verdict.failed(Reason.OTHER, reason or f"ended in phase {record.phase.name}")
+
+
+def refusal(message: str) -> Verdict:
+    """A goal ``RegraspController.arm`` refused: busy, or a field out of range."""
+    code = Reason.BUSY if message.startswith("busy") else Reason.BAD_REQUEST
+    return Verdict.refused(code, message)
+
+
+def outcome_msg(v: Verdict) -> RegraspOutcome:
+    return RegraspOutcome(outcome=int(v.outcome), reason=int(v.reason), text=v.text)
 
 
 class _State:
@@ -70,8 +124,16 @@ class _State:
         self.linear_slip = msg.linear_slip
 
 
+@dataclass
+class _Run:
+    """The regrasp under way: its goal, the goal handles following it, its end."""
+
+    goal: RegraspGoal
+    handles: list = field(default_factory=list)
+
+
 class ControllerNode(Node):
-    """Algorithm 1 over ROS: one GripperCommand per ObjectState."""
+    """Algorithm 1 over ROS: one GripperCommand per ObjectState, regrasps as an action."""
 
     def __init__(self) -> None:
         super().__init__("controller")
@@ -82,18 +144,16 @@ class ControllerNode(Node):
         self.controller = make_controller(self.bar, self.cfg)  # the EKF if estimator: ekf
         self._phase = self.controller.phase
         self._last_msg: ObjectState | None = None
+        self._run: _Run | None = None
         self._pub = self.create_publisher(GripperCommand, "/swingup/command", QOS)
         self._out = GripperCommand()
-        # Phase changes with their reason (why a regrasp aborted), for the supervisor and
-        # the bag; transient-local so a late subscriber still gets the last one.
-        self._pub_phase = self.create_publisher(String, "/swingup/controller/phase", QoSProfile(
-            depth=10, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._pub_phase = self.create_publisher(ControllerPhase, PHASE_TOPIC, LATCHED)
         self.create_subscription(ObjectState, "/swingup/object_state", self._on_state, QOS)
-        self.create_service(ArmController, "/swingup/controller/arm", self._on_arm,
-                            qos_profile=QOS)
-        self.create_service(Trigger, "/swingup/controller/cancel", self._on_cancel,
-                            qos_profile=QOS)
+        self._server = ActionServer(
+            self, ExecuteRegrasp, EXECUTE_ACTION, execute_callback=_unexpected,
+            goal_callback=lambda _goal: GoalResponse.ACCEPT,
+            handle_accepted_callback=self._on_accepted, cancel_callback=self._on_cancel)
+        self._publish_phase(None)  # IDLE: a subscriber learns the phase before any regrasp
         self.get_logger().info(
             f"controller ready: law {self.cfg.law}, Gamma {self.cfg.gain}, "
             f"delta {self.cfg.impact} m/s^2, epsilon {self.cfg.tolerance} rad")
@@ -120,18 +180,58 @@ class ControllerNode(Node):
         out.pivot_acceleration = cmd.pivot_acceleration
         out.normal_force = cmd.normal_force
         out.phase = int(cmd.phase)
-        if cmd.phase != self._phase:  # the event (with its reason) before the command
-            self._phase = cmd.phase
-            self._log_phase(msg)
+        if cmd.phase != self._phase:  # the event (and the result) before the command
+            self._on_phase_change(msg)
         self._pub.publish(out)
 
-    def _log_phase(self, msg: ObjectState) -> None:
+    def _on_phase_change(self, msg: ObjectState | None) -> None:
+        self._phase = self.controller.phase
+        event = self._publish_phase(msg)
+        self._log_phase(msg)
+        run = self._run
+        if run is None:
+            return
+        feedback = ExecuteRegrasp.Feedback(phase=event)
+        for handle in run.handles:
+            handle.publish_feedback(feedback)
+        if self._phase in _ENDED:
+            self._run = None
+            result = self._result(event)
+            for handle in run.handles:
+                handle.execute(functools.partial(_finish, result))
+
+    def _publish_phase(self, msg: ObjectState | None) -> ControllerPhase:
+        goal = self.controller.goal
+        event = ControllerPhase(phase=int(self._phase))
+        if msg is not None:
+            event.stamp = msg.header.stamp
+        if goal is not None and self._phase != Phase.IDLE:
+            event.episode = goal.episode
+        if self._phase in _ENDED:
+            event.outcome = outcome_msg(verdict(self.controller.record))
+        self._pub_phase.publish(event)
+        return event
+
+    def _result(self, event: ControllerPhase) -> ExecuteRegrasp.Result:
+        """The Record of the regrasp that just ended, and the state it ended on."""
+        rec, last = self.controller.record, self._last_msg
+        mine = last is not None and last.episode == event.episode
+        return ExecuteRegrasp.Result(
+            outcome=event.outcome, final_phase=event.phase,
+            final_step=last.step if mine else 0,
+            catch_time=rec.catch_time,
+            # Algorithm 1's own figure, from the state it caught on: the same every run of a
+            # case and the same as the headless studies' (issue 15.8), NaN if no catch.
+            energy_error_final=rec.energy_error_at_catch,
+            peak_pivot_acceleration=rec.peak_pivot_acceleration,
+            theta_final=last.theta if mine else math.nan,
+            theta_dot_final=last.theta_dot if mine else math.nan,
+            linear_slip_count=last.linear_slip_count if mine else 0)
+
+    def _log_phase(self, msg: ObjectState | None) -> None:
         rec = self.controller.record
-        self._pub_phase.publish(String(data=json.dumps({
-            "episode": msg.episode, "step": msg.step, "phase": self._phase.name,
-            "reason": rec.reason, "catch_time": _finite(rec.catch_time),
-            "peak_pivot_acceleration": rec.peak_pivot_acceleration})))
-        text = f"episode {msg.episode} step {msg.step}: {self._phase.name}"
+        where = "" if msg is None else f"episode {msg.episode} step {msg.step}: "
+        text = f"{where}{self._phase.name}"
         if self._phase == Phase.ABORTED:
             text += f" ({rec.reason})"
         elif self._phase == Phase.DONE:
@@ -139,9 +239,24 @@ class ControllerNode(Node):
                      f"peak |a| {rec.peak_pivot_acceleration:.1f} m/s^2)")
         self.get_logger().info(text)
 
-    # -- services ------------------------------------------------------------------------
+    # -- the action ----------------------------------------------------------------------
+    # A goal is armed when accepted and executed only when its regrasp has ended: its
+    # execute callback then just returns the result. An ``async`` callback awaiting the end
+    # would do the same, but the EventsExecutor re-runs a pending coroutine at every turn
+    # of its loop: 24 % of a core while a goal waits (measured), beside the 1 kHz loop.
 
-    def _on_arm(self, request: Any, response: Any) -> Any:
+    def _on_accepted(self, handle: Any) -> None:
+        """Arm the regrasp; a refused goal ends at once with outcome REFUSED and why."""
+        ok, message = self._arm(handle)
+        if not ok:
+            result = ExecuteRegrasp.Result(
+                outcome=outcome_msg(refusal(message)), final_phase=int(Phase.ABORTED),
+                catch_time=math.nan, energy_error_final=math.nan, theta_final=math.nan,
+                theta_dot_final=math.nan)
+            handle.execute(functools.partial(_finish, result))
+
+    def _arm(self, handle: Any) -> tuple[bool, str]:
+        request = handle.request
         if not self.controller.active:
             # Parameters changed since the last regrasp take effect now.
             self.bar = read(self, BarParams, "bar.")
@@ -151,21 +266,48 @@ class ControllerNode(Node):
             episode=request.episode, theta_goal=request.theta_goal, pitch=request.pitch,
             gain=request.gain, impact=request.impact, tolerance=request.tolerance,
             timeout=request.timeout)
-        response.success, response.message = self.controller.arm(goal)
-        self.get_logger().info(f"arm: {response.message}")
+        ok, message = self.controller.arm(goal)
+        self.get_logger().info(f"goal: {message}")
+        if not ok:
+            return False, message
+        if self._run is not None and self._run.goal == goal:
+            self._run.handles.append(handle)  # the same goal again (a client's retry)
+            return True, message
+        self._run = _Run(goal, [handle])
+        self._on_phase_change(self._last_msg)
         last = self._last_msg
-        if response.success and last is not None and last.episode == request.episode:
+        if last is not None and last.episode == request.episode:
             # The simulator holds this state (idle); answer it now with the impact rather
             # than when it is next re-published.
             self._on_state(last)
-        return response
+        return True, message
 
-    def _on_cancel(self, request: Any, response: Any) -> Any:
-        response.success = self.controller.cancel("cancel service")
-        response.message = ("regrasp cancelled: clamping and braking" if response.success
-                            else f"nothing to cancel (phase {self.controller.phase.name})")
-        self.get_logger().info(f"cancel: {response.message}")
-        return response
+    def _on_cancel(self, handle: Any) -> CancelResponse:
+        run = self._run
+        if run is None or handle not in run.handles or not self.controller.cancel(
+                "by the client"):
+            return CancelResponse.REJECT
+        self.get_logger().info("cancel: regrasp aborted, clamping and braking")
+        self._on_phase_change(self._last_msg)  # ends the run: the goal returns its result
+        return CancelResponse.ACCEPT
+
+
+def _unexpected(handle: Any) -> ExecuteRegrasp.Result:
+    """Never called: every goal is executed with :func:`_finish` and its result."""
+    handle.abort()
+    return ExecuteRegrasp.Result(outcome=outcome_msg(Verdict.failed(
+        Reason.INTERNAL_ERROR, "controller_node: a goal executed without its result")))
+
+
+def _finish(result: ExecuteRegrasp.Result, handle: Any) -> ExecuteRegrasp.Result:
+    """The execute callback of an ended regrasp: its terminal state, its result."""
+    if handle.is_cancel_requested:
+        handle.canceled()
+    elif result.final_phase == Phase.DONE:
+        handle.succeed()
+    else:
+        handle.abort()
+    return result
 
 
 def main(args: list[str] | None = None) -> int:
