@@ -14,18 +14,24 @@ Interfaces (reliable QoS, keep-last 10):
   (the 3 arm joints and ``bar_joint``; effort = arm torques and the jaws' friction torque),
   ``/swingup/markers`` (arm links, gripper, bar; every ``marker_decimation`` steps) and
   ``/swingup/sim/ignored_commands`` (std_msgs/UInt64, transient-local: how many commands
-  were ignored so far) and ``/swingup/sim/fault`` (std_msgs/String, transient-local: JSON
-  ``{"episode", "step", "reason"}`` when a step failed, e.g. at the workspace edge);
+  were ignored so far) and ``/swingup/sim/status`` (SimStatus, transient-local depth 1, on
+  change only, never per step): IDLE after a reset until the episode moves, RUNNING while
+  it steps, AT_REST once its arm is at rest with the bar held under an idle command (DONE,
+  ABORTED, IDLE: the stepping has ended), HELD with the fault when a fault stopped it (the
+  workspace edge at once; the watchdog once its safe stop has braked the arm to rest);
 - subscribes ``/swingup/command`` (GripperCommand);
-- serves ``/swingup/sim/reset`` (ResetSim): a new episode.
+- serves ``/swingup/sim/reset`` (ResetSim): a new episode. Its ``first_publish_time`` is
+  the system clock (``time.time_ns()``) just before the episode's first message (its IDLE
+  status, then its first /clock and state): an episode bag starts there.
 
 Lockstep (default): after publishing the state of step k the node advances one control
 period only when a command with ``step == k`` and the current ``episode`` arrives, so the
 simulation is deterministic whatever the machine's load. An idle command (IDLE, DONE or
 ABORTED) while arm and bar are at rest does not advance it: an idle graph costs no CPU.
 Other commands are ignored, counted and logged at debug level. While it waits, it
-re-publishes the current state every ``republish_period`` wall seconds, so a controller
-that joins late can start. With ``lockstep: false`` it free-runs on a wall timer at
+re-publishes the current state every ``republish_period`` wall seconds (on a timer of
+that period, whenever nothing was published since its last tick), so a controller that
+joins late can start. With ``lockstep: false`` it free-runs on a wall timer at
 ``real_time_factor`` with the latest command of the episode.
 
 Safe state: if no valid command arrives for ``command_timeout`` wall seconds while a
@@ -34,14 +40,14 @@ arm or bar is not at rest), the node puts the simulator in its safe state
 (:meth:`~swingup_sim.simulator.Simulator.safe_stop`: bar clamped at ``max_normal_force``,
 pivot braked to rest) and steps it itself in real time, publishing every state, until the
 arm is at rest; then it keeps re-publishing. Commands are ignored until the next reset.
-The fault-handling work builds on this. If the pivot reaches the edge of the arm's
-workspace the simulator refuses to continue; the node logs it, publishes the reason on
-``/swingup/sim/fault`` and keeps re-publishing the last state until a reset.
+Its status is HELD (FAULT_WATCHDOG) once the arm is at rest. If the pivot reaches the edge
+of the arm's workspace the simulator refuses to continue; the node logs it, publishes HELD
+(FAULT_WORKSPACE, the pivot's x and the limit it passed) and keeps re-publishing the last
+state until a reset.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -56,14 +62,14 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String, UInt64
+from std_msgs.msg import UInt64
 from visualization_msgs.msg import Marker, MarkerArray
 
 from swingup_core import arm as arm_model
 from swingup_core import ros_params
 from swingup_core.bar import BarParams
 from swingup_core.params import ConfigError, doc, require_positive
-from swingup_interfaces.msg import GripperCommand, ObjectState
+from swingup_interfaces.msg import GripperCommand, ObjectState, SimStatus
 from swingup_interfaces.srv import ResetSim
 from swingup_sim.imperfections import Imperfections, ImperfectPlant
 from swingup_sim.simulator import SimConfig, SimState, Simulator, WorkspaceError
@@ -76,12 +82,13 @@ MARKER_TOPIC = "/swingup/markers"
 JOINT_TOPIC = "/joint_states"
 CLOCK_TOPIC = "/clock"
 IGNORED_TOPIC = "/swingup/sim/ignored_commands"
-FAULT_TOPIC = "/swingup/sim/fault"
+STATUS_TOPIC = "/swingup/sim/status"
 FRAME = "world"
 #: Phases of a regrasp in motion (GripperCommand): the watchdog guards these.
 ACTIVE_PHASES = frozenset(
     (GripperCommand.IMPACT, GripperCommand.SWING, GripperCommand.CATCH, GripperCommand.BRAKE)
 )
+_RUNNING = SimStatus.RUNNING
 #: Most steps a wall-timer tick may take to catch up with real time.
 MAX_CATCH_UP = 20
 
@@ -124,6 +131,11 @@ def _stamp(t: float) -> TimeMsg:
     return TimeMsg(sec=sec, nanosec=nanosec)
 
 
+def _time_ns(ns: int) -> TimeMsg:
+    sec, nanosec = divmod(ns, 1_000_000_000)
+    return TimeMsg(sec=sec, nanosec=nanosec)
+
+
 class SimulatorNode(Node):
     """The simulator on the graph (see the module doc)."""
 
@@ -153,15 +165,21 @@ class SimulatorNode(Node):
         self._phase = GripperCommand.IDLE
         self._latest = (0.0, self.cfg.max_normal_force)
         self._t_offset = self._last_t = 0.0  # s: sim time = offset + the episode's own t
-        self._last_valid = self._last_publish = time.monotonic()
+        self._last_valid = time.monotonic()
+        self._published = False  # a state went out since the last re-publish tick
         self._faulted = False
+        self._status = SimStatus.IDLE
+        self._watchdog = (math.nan, n.command_timeout)  # (waited, limit) of the safe stop, s
         self._run_timer = None
         self._draw_data = self.sim.arm.model.createData()
         self._make_interfaces()
         self._make_messages()
+        self._set_status(SimStatus.IDLE)
         self._publish(state, markers=True)
-        tick = min(n.republish_period, n.command_timeout / 5.0)
-        self.create_timer(tick, self._on_tick)
+        # Two timers: a re-publish tick that compared wall times with its own period skipped
+        # every tick that ran a little early, so the gaps alternated 0.1 and 0.2 s.
+        self.create_timer(n.command_timeout / 5.0, self._on_watchdog)
+        self.create_timer(n.republish_period, self._on_republish)
         if not n.lockstep:
             self._start_running(n.real_time_factor)
         mode = "lockstep" if n.lockstep else f"free-running x{n.real_time_factor:g}"
@@ -212,7 +230,7 @@ class SimulatorNode(Node):
         self._pub_joints = pub(JointState, JOINT_TOPIC, qos, event_callbacks=quiet)
         self._pub_markers = pub(MarkerArray, MARKER_TOPIC, qos, event_callbacks=quiet)
         self._pub_ignored = pub(UInt64, IGNORED_TOPIC, latched, event_callbacks=quiet)
-        self._pub_fault = pub(String, FAULT_TOPIC, latched, event_callbacks=quiet)
+        self._pub_status = pub(SimStatus, STATUS_TOPIC, latched, event_callbacks=quiet)
         # A deep command queue: stale or foreign commands arriving in a burst while this
         # process is descheduled must not push the one real answer out of a keep-last 10.
         commands = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
@@ -274,6 +292,8 @@ class SimulatorNode(Node):
             # both nodes at full speed through idle sim time.
             if msg.phase in ACTIVE_PHASES or not self.sim.at_rest:
                 self._advance(msg.pivot_acceleration, msg.normal_force)
+            elif self._status == SimStatus.RUNNING:
+                self._set_status(SimStatus.AT_REST)
         else:
             self._latest = (msg.pivot_acceleration, msg.normal_force)
 
@@ -307,6 +327,8 @@ class SimulatorNode(Node):
             self._stop_running()
         else:
             self._start_running(self.node_cfg.real_time_factor)
+        response.first_publish_time = _time_ns(time.time_ns())  # before any of the episode's
+        self._set_status(SimStatus.IDLE)
         self._publish(state, markers=True)
         response.success, response.episode = True, state.episode
         response.pivot_position = state.pivot_position
@@ -317,22 +339,26 @@ class SimulatorNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    def _on_tick(self) -> None:
-        """Watchdog (safe stop) and re-publishing while waiting for a command."""
-        now = time.monotonic()
+    def _on_watchdog(self) -> None:
+        """The safe stop when no valid command came for ``command_timeout`` while moving."""
         n = self.node_cfg
-        waited = now - self._last_valid
+        waited = time.monotonic() - self._last_valid
         if (not self.sim.safe_stopping and not self._faulted and waited > n.command_timeout
                 and self._in_motion()):
             self.get_logger().warning(
                 f"no valid command for {waited:.2f} s while in motion (step "
                 f"{self.sim.state.step}): safe stop, bar clamped, arm braking"
             )
+            self._watchdog = (waited, n.command_timeout)
             self.sim.safe_stop()
             self._start_running(1.0)
-        if now - self._last_publish >= n.republish_period:
+
+    def _on_republish(self) -> None:
+        """Re-publish the waiting state, unless a state went out since the last tick."""
+        if self._published:
+            self._published = False
+        else:
             self._pub_state.publish(self._state_msg)
-            self._last_publish = now
 
     def _in_motion(self) -> bool:
         return self._phase in ACTIVE_PHASES or not self.sim.at_rest
@@ -360,9 +386,13 @@ class SimulatorNode(Node):
             if self._faulted or not self._advance(*self._latest):
                 return
             self._run_steps += 1
-        if self.node_cfg.lockstep and self.sim.safe_stopping and self.sim.at_rest:
-            self._stop_running()
-            self.get_logger().info(f"safe stop complete at step {self.sim.state.step}")
+        if self.sim.safe_stopping:
+            if self.sim.at_rest and self._status != SimStatus.HELD:
+                self._held_by_watchdog()
+            if self.node_cfg.lockstep and self.sim.at_rest:
+                self._stop_running()
+        elif self._status == SimStatus.RUNNING and not self._in_motion():
+            self._set_status(SimStatus.AT_REST)  # free-running: the episode came to rest
 
     def _advance(self, pivot_acceleration: float, normal_force: float) -> bool:
         try:
@@ -370,12 +400,47 @@ class SimulatorNode(Node):
         except WorkspaceError as exc:
             self._faulted = True
             self.get_logger().error(f"{exc}; holding the last state until a reset")
-            state = self.sim.state
-            self._pub_fault.publish(String(data=json.dumps(
-                {"episode": state.episode, "step": state.step, "reason": str(exc)})))
+            self._held_at_workspace_edge(str(exc))
             return False
+        if self._status != _RUNNING:  # an int: no message-class lookup per step
+            self._maybe_running()
         self._publish(state, markers=state.step % self.node_cfg.marker_decimation == 0)
         return True
+
+    # ------------------------------------------------------------------ status
+
+    def _set_status(self, status: int, fault: int = SimStatus.FAULT_NONE, joint: str = "",
+                    value: float = math.nan, limit: float = math.nan, text: str = "") -> None:
+        """Publish a change of the episode's status (never per step)."""
+        self._status = status
+        state = self.sim.state
+        stamp = _stamp(self._t_offset + state.t)
+        self._pub_status.publish(SimStatus(
+            stamp=stamp, episode=state.episode, state=status, step=state.step, fault=fault,
+            joint=joint, value=value, limit=limit, text=text))
+
+    def _maybe_running(self) -> None:
+        """The episode moves (its first step, or again after AT_REST in free-run)."""
+        if self._status != SimStatus.HELD and self._in_motion():
+            self._set_status(SimStatus.RUNNING)
+
+    def _held_at_workspace_edge(self, text: str) -> None:
+        x = self.sim.state.pivot_position
+        try:
+            low, high = self.sim.travel_limits()
+            limit = high if abs(x - high) <= abs(x - low) else low
+        except (AttributeError, RuntimeError, ValueError):
+            limit = math.nan
+        self._set_status(SimStatus.HELD, SimStatus.FAULT_WORKSPACE, value=x, limit=limit,
+                         text=text)
+
+    def _held_by_watchdog(self) -> None:
+        waited, timeout = self._watchdog
+        self.get_logger().info(f"safe stop complete at step {self.sim.state.step}")
+        self._set_status(
+            SimStatus.HELD, SimStatus.FAULT_WATCHDOG, value=waited, limit=timeout,
+            text=f"no valid command for {waited:.2f} s (limit {timeout:g} s) while in motion: "
+                 "safe stop, bar clamped, arm braked to rest")
 
     # ------------------------------------------------------------------ publishing
 
@@ -398,7 +463,7 @@ class SimulatorNode(Node):
         self._pub_joints.publish(joints)
         if markers:
             self._publish_markers(state, stamp)
-        self._last_publish = time.monotonic()
+        self._published = True
 
     def _fill_state(self, s: SimState, stamp: TimeMsg) -> None:
         m = self._state_msg
