@@ -1,4 +1,5 @@
-"""The ``simulator`` node as a process: topics, lockstep, determinism, reset, safe stop.
+"""The ``simulator`` node as a process: topics, lockstep, determinism, reset, safe stop,
+its status (SimStatus) and the idle re-publish.
 
 Done-when: the node runs and publishes its topics; two lockstep runs fed the same command
 sequence give identical /swingup/object_state streams, also with the other core busy (a CPU
@@ -13,6 +14,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from collections.abc import Callable, Iterator
 
 import pytest
@@ -25,7 +27,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt64
 from visualization_msgs.msg import MarkerArray
 
-from swingup_interfaces.msg import GripperCommand, ObjectState
+from swingup_interfaces.msg import GripperCommand, ObjectState, SimStatus
 from swingup_interfaces.srv import ResetSim
 
 pytestmark = pytest.mark.ros
@@ -33,6 +35,8 @@ pytestmark = pytest.mark.ros
 PARAMS = ["--params-file", "config/bar.yaml", "--params-file", "config/sim.yaml"]
 NODE = [sys.executable, "-m", "swingup_sim.simulator_node", "--ros-args", *PARAMS]
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _env() -> dict[str, str]:
@@ -80,8 +84,9 @@ def canonical(msg: ObjectState) -> tuple:
 class LockstepDriver:
     """Answers every ObjectState of ``episode`` with the command for its step."""
 
-    def __init__(self, node: Node, steps: int, command=profile) -> None:
-        self.steps, self.command = steps, command
+    def __init__(self, node: Node, steps: int, command=profile,
+                 phase: int = GripperCommand.SWING) -> None:
+        self.steps, self.command, self.phase = steps, command, phase
         self.by_step: dict[int, tuple] = {}
         self.duplicates_differ = 0
         self.last: ObjectState | None = None
@@ -103,7 +108,7 @@ class LockstepDriver:
             a, f = self.command(msg.step)
             self.pub.publish(GripperCommand(step=msg.step, episode=msg.episode,
                                             pivot_acceleration=a, normal_force=f,
-                                            phase=GripperCommand.SWING))
+                                            phase=self.phase))
 
     def done(self) -> bool:
         return self.steps in self.by_step
@@ -194,6 +199,7 @@ def test_reset_service_starts_a_new_episode(client: Node, nodes) -> None:
 def test_safe_stop_when_the_commands_stop_mid_swing(client: Node, nodes) -> None:
     # Node-prefixed: a plain -p loses against sim.yaml's node-specific entries.
     nodes([*NODE, "-p", "simulator:command_timeout:=0.3"], "sim", env=_env())
+    statuses = _statuses(client)
     driver = LockstepDriver(client, 100, command=lambda k: (10.0, 0.5))
     assert spin_until(client, driver.done, 60)
     moving = driver.last
@@ -204,6 +210,100 @@ def test_safe_stop_when_the_commands_stop_mid_swing(client: Node, nodes) -> None
     assert driver.last.normal_force == 100.0
     assert driver.last.contact in (ObjectState.STICK, ObjectState.CLAMPED)
     assert driver.last.theta_dot == 0.0
+    # ... and says so once the arm is at rest: HELD by the watchdog, never AT_REST.
+    assert spin_until(client, lambda: statuses and statuses[-1].state == SimStatus.HELD, 30)
+    held = statuses[-1]
+    assert held.fault == SimStatus.FAULT_WATCHDOG and held.limit == pytest.approx(0.3)
+    assert held.value > 0.3 and held.episode == moving.episode
+    assert [m.state for m in statuses] == [SimStatus.IDLE, SimStatus.RUNNING, SimStatus.HELD]
+
+
+def _statuses(client: Node) -> list[SimStatus]:
+    statuses: list[SimStatus] = []
+    client.create_subscription(SimStatus, "/swingup/sim/status", statuses.append, LATCHED)
+    return statuses
+
+
+def test_status_idle_running_at_rest_and_the_reset_first_publish_time(client: Node,
+                                                                      nodes) -> None:
+    """SimStatus on change only: IDLE until the episode moves, RUNNING from its first step,
+    AT_REST when an idle command finds the arm at rest; a reset is IDLE again, and its
+    response's first_publish_time precedes every message of the new episode."""
+    statuses = _statuses(client)
+    first_seen: dict[int, int] = {}  # episode -> DDS source stamp (ns) of its first state
+
+    def on_state(msg: ObjectState, info) -> None:
+        first_seen.setdefault(msg.episode, info["source_timestamp"])
+
+    client.create_subscription(ObjectState, "/swingup/object_state", on_state, QOS)
+    nodes(NODE, "sim", env=_env())
+    driver = LockstepDriver(client, 5, command=lambda k: (0.0, 100.0))
+    assert spin_until(client, driver.done, 60)
+    assert [m.state for m in statuses] == [SimStatus.IDLE, SimStatus.RUNNING]
+    assert statuses[1].step == 1 and statuses[1].episode == driver.episode
+    last = driver.last
+    driver.pub.publish(GripperCommand(step=last.step, episode=last.episode, normal_force=100.0,
+                                      phase=GripperCommand.DONE))
+    assert spin_until(client, lambda: len(statuses) == 3, 10)
+    at_rest = statuses[2]
+    assert (at_rest.state, at_rest.step, at_rest.fault) == (SimStatus.AT_REST, 5,
+                                                            SimStatus.FAULT_NONE)
+    reset = client.create_client(ResetSim, "/swingup/sim/reset")
+    assert reset.wait_for_service(timeout_sec=30)
+    before = time.time_ns()
+    future = reset.call_async(ResetSim.Request(theta_initial=0.5, pitch=2.0,
+                                               theta_goal=math.nan))
+    assert spin_until(client, future.done, 30)
+    ok = future.result()
+    assert ok.success
+    first = ok.first_publish_time.sec * 1_000_000_000 + ok.first_publish_time.nanosec
+    assert first >= before
+    assert spin_until(client, lambda: ok.episode in first_seen and len(statuses) == 4, 10)
+    assert first <= first_seen[ok.episode]
+    assert (statuses[3].state, statuses[3].episode) == (SimStatus.IDLE, ok.episode)
+
+
+def test_held_with_the_fault_at_the_workspace_edge(client: Node, nodes) -> None:
+    statuses = _statuses(client)
+    nodes(NODE, "sim", env=_env())
+    driver = LockstepDriver(client, 5000, command=lambda k: (10.0, 100.0))
+    assert spin_until(client, lambda: statuses and statuses[-1].state == SimStatus.HELD, 120)
+    held = statuses[-1]
+    assert [m.state for m in statuses] == [SimStatus.IDLE, SimStatus.RUNNING, SimStatus.HELD]
+    assert held.fault == SimStatus.FAULT_WORKSPACE and "singular reach" in held.text
+    # The step that reached the edge is not published: the last state stays the one before.
+    assert spin_until(client, lambda: driver.last.step + 1 == held.step, 10)
+    assert math.isfinite(held.limit) and abs(held.value - held.limit) < 0.01
+    assert abs(held.value) > abs(held.limit) > abs(driver.last.pivot_position)
+
+
+def test_the_idle_re_publish_runs_at_its_period() -> None:
+    """Issue 15 item 7: with nothing else sent, every tick of the re-publish timer (its
+    period: republish_period) re-publishes the state. The old tick compared the wall time
+    since the last publish with that period, so a tick a little early skipped (the gaps
+    alternated 0.1 and 0.2 s). Here the node's timers are fired by hand, back to back."""
+    from swingup_sim.simulator_node import SimulatorNode
+
+    rclpy.init(args=["--ros-args", "--params-file", str(ROOT / "config" / "bar.yaml"),
+                     "--params-file", str(ROOT / "config" / "sim.yaml")])
+    try:
+        node = SimulatorNode()
+        period_ns = round(node.node_cfg.republish_period * 1e9)
+        timers = list(node.timers)
+        assert period_ns in [t.timer_period_ns for t in timers]
+        sent: list[int] = []
+        real = node._pub_state.publish
+        node._pub_state.publish = lambda msg: (sent.append(msg.step), real(msg))
+        for timer in timers:  # the start-up state went out just now: this round may skip
+            timer.callback()
+        sent.clear()
+        for _ in range(5):
+            for timer in timers:
+                timer.callback()
+        assert sent == [0] * 5
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
 
 
 def test_free_running_mode_steps_without_commands(client: Node, nodes) -> None:

@@ -14,7 +14,8 @@ uint8 FAULT_WATCHDOG=3          # no valid command for the watchdog's time while
 builtin_interfaces/Time stamp   # sim time of the change
 uint32 episode
 uint8 state                     # IDLE, RUNNING, AT_REST or HELD
-uint64 step                     # last control step of the episode at the change
+uint64 step                     # last control step of the episode at the change (HELD at
+                                # the workspace edge: the step that reached it, unpublished)
 uint8 fault                     # FAULT_* (FAULT_NONE unless state is HELD)
 string joint                    # the joint at fault ("" if none)
 float64 value                   # its value at the fault (rad/s, N m or m), NaN if none

@@ -427,7 +427,7 @@ class SimulatorNode(Node):
     def _held_at_workspace_edge(self, text: str) -> None:
         x = self.sim.state.pivot_position
         try:
-            low, high = self.sim.travel_limits()
+            low, high = self.sim.travel_limits
             limit = high if abs(x - high) <= abs(x - low) else low
         except (AttributeError, RuntimeError, ValueError):
             limit = math.nan
