@@ -12,9 +12,10 @@ from conftest import ROOT
 from rclpy.action import ActionClient
 from rclpy.node import Node
 
+from swingup_interfaces.action import ExecuteRegrasp
 from swingup_interfaces.action import Regrasp as RegraspAction
-from swingup_interfaces.msg import GripperCommand, ObjectState
-from swingup_interfaces.srv import ArmController, Regrasp, ResetSim
+from swingup_interfaces.msg import ControllerPhase, GripperCommand, ObjectState, SimStatus
+from swingup_interfaces.srv import Regrasp, ResetSim
 
 PEER = [sys.executable, str(ROOT / "test" / "peers" / "interface_peer.py")]
 
@@ -33,11 +34,34 @@ def test_generated_types_have_the_contract_fields() -> None:
     request = Regrasp.Request(pitch=math.nan)
     assert math.isnan(request.pitch)
     for field in ("success", "message", "theta_final", "theta_dot_final", "catch_time",
-                  "pitch_used", "bag_path"):
+                  "pitch_used", "bag_path", "outcome", "recorded"):
         assert hasattr(Regrasp.Response(), field), field
+        assert hasattr(RegraspAction.Result(), field), field
     assert hasattr(ResetSim.Request(), "theta_initial") and hasattr(ResetSim.Request(), "pitch")
-    assert hasattr(ArmController.Request(), "episode")
+    assert hasattr(ResetSim.Response(), "first_publish_time")
     assert hasattr(RegraspAction.Feedback(), "energy_error")
+
+
+def test_the_protocol_types_have_the_contract_fields() -> None:
+    """The BRIEF's contract: the controller's action, its phase, the simulator's status."""
+    goal = ExecuteRegrasp.Goal()
+    for field in ("episode", "theta_goal", "pitch", "gain", "impact", "tolerance", "timeout"):
+        assert hasattr(goal, field), field
+    for field in ("outcome", "final_phase", "final_step", "catch_time", "energy_error_final",
+                  "peak_pivot_acceleration", "theta_final", "theta_dot_final",
+                  "linear_slip_count"):
+        assert hasattr(ExecuteRegrasp.Result(), field), field
+    assert isinstance(ExecuteRegrasp.Feedback().phase, ControllerPhase)
+    for field in ("stamp", "episode", "phase", "outcome"):
+        assert hasattr(ControllerPhase(), field), field
+    states = [SimStatus.IDLE, SimStatus.RUNNING, SimStatus.AT_REST, SimStatus.HELD]
+    assert states == list(range(4))
+    faults = [SimStatus.FAULT_NONE, SimStatus.FAULT_WORKSPACE, SimStatus.FAULT_PROTECTIVE_STOP,
+              SimStatus.FAULT_WATCHDOG]
+    assert faults == list(range(4))
+    for field in ("stamp", "episode", "state", "step", "fault", "joint", "value", "limit",
+                  "text"):
+        assert hasattr(SimStatus(), field), field
 
 
 @pytest.fixture
