@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -145,9 +146,15 @@ class ControllerNode(Node):
         self._phase = self.controller.phase
         self._last_msg: ObjectState | None = None
         self._run: _Run | None = None
-        self._pub = self.create_publisher(GripperCommand, "/swingup/command", QOS)
+        # No QoS event handlers on the publishers (as in the simulator node): rclpy's default
+        # ones only log what the subscriber's own handler logs too, and each is a waitable
+        # the executor handles at every wake-up, i.e. every step; the action server is one.
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self._pub = self.create_publisher(GripperCommand, "/swingup/command", QOS,
+                                          event_callbacks=quiet)
         self._out = GripperCommand()
-        self._pub_phase = self.create_publisher(ControllerPhase, PHASE_TOPIC, LATCHED)
+        self._pub_phase = self.create_publisher(ControllerPhase, PHASE_TOPIC, LATCHED,
+                                                event_callbacks=quiet)
         self.create_subscription(ObjectState, "/swingup/object_state", self._on_state, QOS)
         self._server = ActionServer(
             self, ExecuteRegrasp, EXECUTE_ACTION, execute_callback=_unexpected,
