@@ -294,7 +294,7 @@ def test_every_abort_of_algorithm_1_maps_to_its_code():
     assert run([S(0, 0.0), S(1, dt, slip=True)]) == (Outcome.FAILED, Reason.LINEAR_SLIP)
     assert run([S(k, k * dt) for k in range(20)]) == (Outcome.FAILED, Reason.NO_CATCH)
     assert run([S(0, 0.0)], cancel=True) == (Outcome.FAILED, Reason.CANCELED)
-    assert run([S(0, 0.0, psi=0.5)]) == (Outcome.REFUSED, Reason.BAD_REQUEST)
+    assert run([S(0, 0.0, psi=0.5)]) == (Outcome.FAILED, Reason.OTHER)  # pitch mismatch
 
 
 @pytest.mark.parametrize(

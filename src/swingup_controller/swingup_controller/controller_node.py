@@ -60,9 +60,15 @@ LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPoli
 _BUILTIN = ("use_sim_time",)
 _ENDED = (Phase.DONE, Phase.ABORTED)
 
-#: Algorithm 1's abort reasons (``Record.reason``, algorithm.py) -> codes, by the words
-#: algorithm.py starts them with. Only until its Record carries a code of its own; a reason
-#: not listed here is OTHER (test_ctrl_node checks each abort path the algorithm has).
+try:  # the pure library's typed plant state, once swingup_core has it
+    from swingup_core.plant import PlantState
+except ImportError:  # before: Algorithm 1 reads the same fields of any object
+    PlantState = None
+
+#: Algorithm 1's abort reasons (``Record.reason`` as words) -> codes, by the words
+#: algorithm.py starts them with: only while its Record carries no code of its own (then
+#: ``Record.reason`` is a Reason and ``Record.text`` the words). A reason not listed here,
+#: such as the pitch mismatch, is OTHER (test_ctrl_node checks the map on the aborts).
 _ABORT_CODES: tuple[tuple[str, Reason], ...] = (
     ("cancelled", Reason.CANCELED),
     ("lost state", Reason.LOST_STATE),
@@ -75,23 +81,24 @@ _ABORT_CODES: tuple[tuple[str, Reason], ...] = (
 
 
 def verdict(record: Record) -> Verdict:
-    """The typed outcome of an ended regrasp (DONE: success, ABORTED: failed, with a code).
-
-    A pitch mismatch aborts at the first state, before anything moved: a refused request.
-    """
+    """The typed outcome of an ended regrasp (DONE: success, ABORTED: failed, with a code)."""
     if record.phase == Phase.DONE:
         return Verdict.success(
             f"regrasped to {record.theta_final:.4f} rad, caught at {record.catch_time:.3f} s")
-    reason = record.reason
-    code = getattr(record, "code", None)  # once algorithm.py records the code itself
-    if isinstance(code, Reason) and code != Reason.NONE:
-        return (Verdict.failed if code.is_failure else Verdict.refused)(code, reason)
-    if reason.startswith("pitch mismatch"):
-        return Verdict.refused(Reason.BAD_REQUEST, reason)
+    text = _words(record) or f"ended in phase {record.phase.name}"
+    code = record.reason
+    if isinstance(code, Reason):  # algorithm.py's own code
+        code = code if code != Reason.NONE else Reason.OTHER
+        return (Verdict.failed if code.is_failure else Verdict.refused)(code, text)
     for prefix, code in _ABORT_CODES:
-        if reason.startswith(prefix):
-            return Verdict.failed(code, reason)
-    return Verdict.failed(Reason.OTHER, reason or f"ended in phase {record.phase.name}")
+        if text.startswith(prefix):
+            return Verdict.failed(code, text)
+    return Verdict.failed(Reason.OTHER, text)
+
+
+def _words(record: Record) -> str:
+    """Why, in words: ``Record.text`` once the reason is a code, else ``Record.reason``."""
+    return record.reason if isinstance(record.reason, str) else getattr(record, "text", "")
 
 
 def refusal(message: str) -> Verdict:
@@ -104,8 +111,19 @@ def outcome_msg(v: Verdict) -> RegraspOutcome:
     return RegraspOutcome(outcome=int(v.outcome), reason=int(v.reason), text=v.text)
 
 
+def _plant_state(msg: ObjectState) -> Any:
+    """The ObjectState fields Algorithm 1 reads, and ``t`` (s) from the header stamp."""
+    stamp = msg.header.stamp
+    return PlantState(
+        episode=msg.episode, step=msg.step, t=stamp.sec + 1e-9 * stamp.nanosec,
+        theta=msg.theta, theta_dot=msg.theta_dot, phi=msg.phi, phi_dot=msg.phi_dot,
+        psi=msg.psi, pivot_velocity=msg.pivot_velocity, contact=msg.contact,
+        linear_slip=msg.linear_slip)
+
+
 class _State:
-    """The ObjectState fields the controller reads, plus ``t`` (s) from the header stamp."""
+    """The ObjectState fields the controller reads, plus ``t`` (s) from the header stamp
+    (while swingup_core has no PlantState)."""
 
     __slots__ = ("contact", "episode", "linear_slip", "phi", "phi_dot", "pivot_velocity",
                  "psi", "step", "t", "theta", "theta_dot")
@@ -123,6 +141,10 @@ class _State:
         self.contact = msg.contact
         self.pivot_velocity = msg.pivot_velocity
         self.linear_slip = msg.linear_slip
+
+
+if PlantState is None:
+    _plant_state = _State
 
 
 @dataclass
@@ -179,7 +201,7 @@ class ControllerNode(Node):
 
     def _on_state(self, msg: ObjectState) -> None:
         self._last_msg = msg
-        cmd = self.controller.update(_State(msg))
+        cmd = self.controller.update(_plant_state(msg))
         out = self._out  # reused: publish serialises it before returning
         out.header = msg.header
         out.step = msg.step
@@ -240,7 +262,7 @@ class ControllerNode(Node):
         where = "" if msg is None else f"episode {msg.episode} step {msg.step}: "
         text = f"{where}{self._phase.name}"
         if self._phase == Phase.ABORTED:
-            text += f" ({rec.reason})"
+            text += f" ({_words(rec)})"
         elif self._phase == Phase.DONE:
             text += (f" (catch at {rec.catch_time:.3f} s, theta {rec.theta_final:.4f} rad, "
                      f"peak |a| {rec.peak_pivot_acceleration:.1f} m/s^2)")
