@@ -236,9 +236,12 @@ def test_status_idle_running_at_rest_and_the_reset_first_publish_time(client: No
         first_seen.setdefault(msg.episode, info["source_timestamp"])
 
     client.create_subscription(ObjectState, "/swingup/object_state", on_state, QOS)
-    nodes(NODE, "sim", env=_env())
+    # No watchdog in this test: the DONE below comes from the test, however late.
+    nodes([*NODE, "-p", "simulator:command_timeout:=600.0"], "sim", env=_env())
     driver = LockstepDriver(client, 5, command=lambda k: (0.0, 100.0))
     assert spin_until(client, driver.done, 60)
+    # The status is another topic: it may arrive after the states (a DDS resend).
+    assert spin_until(client, lambda: len(statuses) >= 2, 10)
     assert [m.state for m in statuses] == [SimStatus.IDLE, SimStatus.RUNNING]
     assert statuses[1].step == 1 and statuses[1].episode == driver.episode
     last = driver.last
@@ -265,7 +268,8 @@ def test_status_idle_running_at_rest_and_the_reset_first_publish_time(client: No
 
 def test_held_with_the_fault_at_the_workspace_edge(client: Node, nodes) -> None:
     statuses = _statuses(client)
-    nodes(NODE, "sim", env=_env())
+    # No watchdog: a slow answer from this process must not end the run before the edge.
+    nodes([*NODE, "-p", "simulator:command_timeout:=600.0"], "sim", env=_env())
     driver = LockstepDriver(client, 5000, command=lambda k: (10.0, 100.0))
     assert spin_until(client, lambda: statuses and statuses[-1].state == SimStatus.HELD, 120)
     held = statuses[-1]
