@@ -99,6 +99,13 @@ class Peer(Node):
         assert future.done(), "no answer"
         return future.result()
 
+    def until(self, predicate, timeout: float = 10.0) -> bool:
+        """Spin until ``predicate`` holds (the feedback topic may trail the result)."""
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            rclpy.spin_once(self, timeout_sec=0.02)
+        return bool(predicate())
+
     def send(self, episode: int = 1, **fields: float):
         """Send a goal; its handle once accepted (every goal is: refusals are results)."""
         assert self.execute.wait_for_server(timeout_sec=30.0), "no execute action"
@@ -151,8 +158,8 @@ def test_answers_every_state_runs_algorithm_1_and_a_cancel_aborts(nodes, peer):
     assert res.final_phase == msgs.GripperCommand.ABORTED and res.final_step == 2
     aborted = peer.exchange(peer.state(3))  # the cancel clamps and brakes at once
     assert aborted.phase == msgs.GripperCommand.ABORTED and aborted.normal_force > 10.0
+    assert peer.until(lambda: peer.feedback[-1:] == [msgs.GripperCommand.ABORTED])
     assert peer.feedback[0] == msgs.GripperCommand.IMPACT
-    assert peer.feedback[-1] == msgs.GripperCommand.ABORTED
     assert proc.alive()
 
 
@@ -257,6 +264,7 @@ def test_a_regrasp_over_the_action_reports_algorithm_1s_own_figures(nodes, peer)
     assert res.catch_time == pytest.approx(rec.catch_time, abs=1e-9)  # stamps: whole ns
     assert res.peak_pivot_acceleration == rec.peak_pivot_acceleration
     assert (res.theta_final, res.theta_dot_final) == (rec.theta_final, rec.theta_dot_final)
+    assert peer.until(lambda: len(peer.feedback) >= 5)
     assert peer.feedback == [msgs.GripperCommand.IMPACT, msgs.GripperCommand.SWING,
                              msgs.GripperCommand.CATCH, msgs.GripperCommand.BRAKE,
                              msgs.GripperCommand.DONE]
