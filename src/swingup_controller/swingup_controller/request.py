@@ -4,6 +4,8 @@ A request comes from a person (``scripts/regrasp``, a service call): everything 
 checked here, in SI units and radians, and every refusal says what was wrong in degrees,
 the unit people type. Zero or NaN in an optional field means "the configured default"
 (srv/Regrasp). The pitch is checked or chosen with Algorithm 1 line 1 (``pitch``).
+Every refusal carries a :class:`~swingup_controller.outcome.Reason` code beside the
+sentence (RegraspOutcome.msg), so that callers branch on the code, never on the words.
 """
 
 from __future__ import annotations
@@ -13,8 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from swingup_controller.config import ControllerConfig
-from swingup_controller.pitch import check_pitch, rollout, select_pitch
-from swingup_core.bar import BarParams
+from swingup_controller.outcome import Reason
+from swingup_controller.pitch import assess, check_pitch, rollout, select_pitch
+from swingup_core.bar import BarParams, wrap_angle
 
 #: psi -> (x_min, x_max): the horizontal pivot range the arm allows at that pitch, m.
 Travel = Callable[[float], tuple[float, float]]
@@ -30,7 +33,12 @@ PLACEMENT_MARGIN_M = 0.01
 
 
 class RequestError(ValueError):
-    """A request that cannot be run; the message is the reason given to the caller."""
+    """A request that cannot be run; the message is the reason given to the caller and
+    ``reason`` its code (a refusal code of RegraspOutcome, 1-19)."""
+
+    def __init__(self, message: str, reason: Reason = Reason.BAD_REQUEST) -> None:
+        super().__init__(message)
+        self.reason = Reason(reason)
 
 
 @dataclass(frozen=True)
@@ -98,6 +106,9 @@ def plan(
     impact = _optional("impact", impact, cfg.impact, cfg.accel_limit, "m/s^2")
     tolerance = _optional("tolerance", tolerance, cfg.tolerance, MAX_TOLERANCE, "")
     timeout = _optional("timeout", timeout, cfg.timeout_s, MAX_TIMEOUT_S, "s")
+    if abs(wrap_angle(theta_d - theta_o)) < 1e-9:
+        raise RequestError(f"theta_goal {_deg(theta_d)} equals theta_initial: there is "
+                           "nothing to regrasp", Reason.NOTHING_TO_REGRASP)
     # The pitch checks roll the controller out on the model: use the request's own tuning.
     tuned = _tuned(cfg, gain, impact, tolerance, timeout)
     reach = None
@@ -119,7 +130,7 @@ def _place(theta_o: float, theta_d: float, psi: float, bar: BarParams,
     need, room = hi - lo, x_max - x_min
     if need > room:
         raise RequestError(f"the swing needs {need:.3f} m of horizontal pivot travel; at "
-                           f"pitch {_deg(psi)} the arm has {room:.3f} m")
+                           f"pitch {_deg(psi)} the arm has {room:.3f} m", Reason.TRAVEL)
     return x_min - lo + 0.5 * (room - need)
 
 
@@ -134,11 +145,23 @@ def _pitch(theta_o: float, theta_d: float, pitch: float, bar: BarParams,
         psi, reason = select_pitch(theta_o, theta_d, bar, cfg, reach=reach)
         if psi is None:
             raise RequestError(f"no usable pitch for {_deg(theta_o)} -> {_deg(theta_d)}: "
-                               f"{reason}")
+                               f"{reason}", Reason.NO_PITCH)
         return psi, f"chosen automatically: {reason}"
     psi = pitch
     ok, reason = check_pitch(theta_o, theta_d, psi, bar, cfg, reach=reach)
     if not ok:
         raise RequestError(f"pitch {_deg(psi)} cannot regrasp {_deg(theta_o)} -> "
-                           f"{_deg(theta_d)}: {reason}")
+                           f"{_deg(theta_d)}: {reason}", _pitch_code(theta_o, theta_d, psi,
+                                                                     bar, cfg))
     return psi, reason
+
+
+def _pitch_code(theta_o: float, theta_d: float, psi: float, bar: BarParams,
+                cfg: ControllerConfig) -> Reason:
+    """The code of a refused requested pitch: an analytic check (eqs. 23-26 and the added
+    ones) or the model rollout. pitch.py gives its verdicts as sentences only, so the
+    finer codes (ENERGY_GAP ... WOULD_STICK) wait for it to name the failed check; the
+    split here is structural (which stage failed), never read from the words."""
+    if not assess(theta_o, theta_d, psi, bar, cfg).ok:
+        return Reason.PITCH_REFUSED
+    return Reason.ROLLOUT_FAILS

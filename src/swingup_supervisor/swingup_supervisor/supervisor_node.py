@@ -1,58 +1,77 @@
 """The ``supervisor`` node: one regrasp at a time, as a service and as an action.
 
 ``/swingup/regrasp`` (srv/Regrasp and action/Regrasp, same name, different kinds) takes a
-request, validates it and chooses or checks the pitch (``request.plan``), starts an
-episode bag, resets the simulator (``/swingup/sim/reset``), arms the controller
-(``/swingup/controller/arm``) and watches ``/swingup/command`` until the controller says
-DONE or ABORTED, then answers with what ``/swingup/object_state`` shows. A second request
-while one runs is refused at once, never queued.
+request and, per regrasp, in this order:
 
-Times: the regrasp's own limits are sim time (``timeout``: the controller aborts; the
-supervisor enforces timeout + settle time as well, so a controller that never decides is
-caught). A wall-clock guard catches a graph that stopped advancing altogether (simulator
-or controller gone): no new state or command for ``stall_wall_s``.
+1. reads the controller's live parameters (``bar.*``, ``controller.*``) from
+   ``/controller/get_parameters`` and the simulator's (``sim.*``) from
+   ``/simulator/get_parameters``: the supervisor holds none of them, so a
+   ``ros2 param set /controller controller.gain 60.0`` changes the next regrasp;
+2. validates the request and chooses or checks the pitch with those values
+   (``request.plan``);
+3. resets the simulator (``/swingup/sim/reset``; its ``first_publish_time``);
+4. starts the episode bag at that time (``episode_bags.start``);
+5. sends the controller's ``ExecuteRegrasp`` goal (``/swingup/controller/execute``); its
+   feedback (the phase) is this action's feedback, a cancel of this action cancels it;
+6. waits for the goal's result and for the episode's ``SimStatus`` AT_REST or HELD
+   (``/swingup/sim/status``, latched, published on change);
+7. stops the bag (``episode_bags.stop``) and answers with the controller's record.
+
+It subscribes to no per-step topic: the controller's action and the simulator's status say
+all it needs. A second request while one runs is refused at once (BUSY), never queued.
+
+Wall-clock guards catch a node that is gone (``stall_wall_s``): the simulator and the
+controller are asked for a parameter every ``stall_wall_s / 5``; no answer from either for
+``stall_wall_s`` ends the regrasp as SIMULATOR_LOST or CONTROLLER_LOST. A controller killed
+mid-swing is seen sooner, by the simulator's watchdog (SimStatus HELD, FAULT_WATCHDOG).
 """
 
 from __future__ import annotations
 
-import json
+import functools
 import math
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rcl_interfaces.srv import GetParameters
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import String
-from std_srvs.srv import Trigger
 
 from swingup_controller.config import ControllerConfig
+from swingup_controller.outcome import Outcome, Reason, Verdict
 from swingup_controller.request import RegraspPlan, RequestError, plan
 from swingup_core import arm as arm_model
 from swingup_core import ros_params
 from swingup_core.bar import BarParams
-from swingup_core.params import doc, require_positive
+from swingup_core.params import ConfigError, build, doc, require_positive
+from swingup_interfaces.action import ExecuteRegrasp
 from swingup_interfaces.action import Regrasp as RegraspAction
-from swingup_interfaces.msg import GripperCommand, ObjectState
-from swingup_interfaces.srv import ArmController, Regrasp, ResetSim
+from swingup_interfaces.msg import ControllerPhase, GripperCommand, RegraspOutcome, SimStatus
+from swingup_interfaces.srv import Regrasp, ResetSim
 from swingup_sim.simulator import SimConfig
 from swingup_supervisor import service_call
-from swingup_supervisor.episode_bags import EpisodeBags
+from swingup_supervisor.service_call import CallError
 
 #: Requests a service may hold before it drops any (many clients at the same moment).
 REQUEST_QUEUE = 1000
-
-PHASE_NAMES = {
-    GripperCommand.IDLE: "IDLE", GripperCommand.IMPACT: "IMPACT",
-    GripperCommand.SWING: "SWING", GripperCommand.CATCH: "CATCH",
-    GripperCommand.BRAKE: "BRAKE", GripperCommand.DONE: "DONE",
-    GripperCommand.ABORTED: "ABORTED",
-}
+CONTROLLER, SIMULATOR = "/controller", "/simulator"
+EXECUTE_ACTION = "/swingup/controller/execute"
+STATUS_TOPIC = "/swingup/sim/status"
+RESET_SERVICE = "/swingup/sim/reset"
+#: The simulator's fault -> the reason of the regrasp it ends.
+FAULT_REASONS = {SimStatus.FAULT_WORKSPACE: Reason.WORKSPACE,
+                 SimStatus.FAULT_PROTECTIVE_STOP: Reason.PROTECTIVE_STOP,
+                 SimStatus.FAULT_WATCHDOG: Reason.CONTROLLER_LOST}
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 @dataclass(frozen=True)
@@ -65,147 +84,183 @@ class SupervisorConfig:
                        default="bags")
     first_bag_path: str = doc("exact bag directory of the first episode (scripts/demo --bag); "
                               "later episodes are named under bag_dir", default="")
-    service_wait_wall_s: float = doc("wall time to wait for a service to answer, s",
-                                     default=10.0)
-    stall_wall_s: float = doc("wall time without a new state or command before the "
-                              "regrasp is aborted as stalled, s", default=5.0)
-    settle_margin_s: float = doc("sim time beyond timeout + settle before the supervisor "
-                                 "aborts on its own, s", default=1.0)
-    bag_tail_wall_s: float = doc("wall time without a new simulator step after the regrasp "
-                                 "ends before its bag is closed, s", default=0.05)
-    bag_tail_max_wall_s: float = doc("longest wait for that quiet before the bag is closed "
-                                     "anyway, s", default=2.0)
-    feedback_every: int = doc("action feedback every this many control steps, 1",
-                              default=10)
+    service_wait_wall_s: float = doc("wall time to wait for a service or the controller's "
+                                     "action to answer, s", default=10.0)
+    stall_wall_s: float = doc("wall time without an answer from the simulator or the "
+                              "controller before the regrasp is aborted as lost, s",
+                              default=5.0)
 
     def __post_init__(self) -> None:
-        require_positive(self, "service_wait_wall_s", "stall_wall_s", "settle_margin_s",
-                         "bag_tail_wall_s", "bag_tail_max_wall_s")
-        if self.feedback_every < 1:
-            raise ValueError(f"feedback_every must be >= 1, got {self.feedback_every}")
+        require_positive(self, "service_wait_wall_s", "stall_wall_s")
 
 
-def _stamp(msg: Any) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+@dataclass(frozen=True)
+class LiveConfig:
+    """What the supervisor plans with, read from the nodes that own it before each regrasp."""
+
+    bar: BarParams
+    ctrl: ControllerConfig
+    sim: SimConfig
 
 
+@functools.lru_cache(maxsize=4)
+def _geometry(bar: BarParams, gripper_length: float) -> arm_model.PlanarGeometry:
+    """The arm's kinematic model (as a real cell has its robot's), per bar and gripper."""
+    return arm_model.build_arm(bar, gripper_length).geometry
+
+
+@dataclass
+class Record:
+    """The answer to one request (srv/Regrasp's response fields)."""
+
+    verdict: Verdict
+    pitch_used: float = math.nan
+    final_phase: str = "REJECTED"  # DONE, ABORTED, or REJECTED when refused
+    theta_final: float = math.nan
+    theta_dot_final: float = math.nan
+    catch_time: float = math.nan
+    energy_error_final: float = math.nan  # the controller's figure, never recomputed here
+    peak_pivot_acceleration: float = 0.0
+    linear_slip_count: int = 0
+    bag_path: str = ""
+    recorded: bool = False
+    message: str = ""
+
+    def fill(self, msg: Any) -> Any:
+        """Set ``msg``'s (a Regrasp response or action result) fields from this record."""
+        for name in ("pitch_used", "final_phase", "theta_final", "theta_dot_final",
+                     "catch_time", "energy_error_final", "peak_pivot_acceleration",
+                     "linear_slip_count", "bag_path", "recorded"):
+            setattr(msg, name, getattr(self, name))
+        msg.success = self.verdict.outcome == Outcome.SUCCESS
+        msg.message = self.message or self.verdict.text
+        msg.outcome = RegraspOutcome(outcome=int(self.verdict.outcome),
+                                     reason=int(self.verdict.reason), text=self.verdict.text)
+        return msg
+
+
+def refused(reason: Reason, text: str, **kw: Any) -> Record:
+    return Record(Verdict.refused(reason, text), **kw)
+
+
+@dataclass
 class Episode:
-    """What the supervisor has seen of one regrasp, updated from the subscriptions.
+    """What the supervisor knows of the running regrasp, set by callbacks on the executor's
+    threads and read by the regrasp's own; ``changed`` wakes that thread."""
 
-    Only the first command for each step counts, and only for a step the simulator has
-    reached (or the next one): a duplicate, a stale or a far-future command (a second
-    publisher on /swingup/command) does not move the supervisor's view, as it does not move
-    the simulator. Catch time and peak acceleration are the controller's own figures (its
-    DONE/ABORTED event), with the supervisor's observation as the fallback.
-    """
+    number: int
+    status: SimStatus | None = None  # the latest SimStatus of this episode
+    phase: int = GripperCommand.IDLE
+    impact_stamp: float = math.nan  # sim time the controller entered IMPACT
+    changed: threading.Event = field(default_factory=threading.Event)
 
-    def __init__(self, episode: int) -> None:
-        self.episode = episode
-        self.phase = GripperCommand.IDLE
-        self.t_impact = math.nan
-        self.t_catch = math.nan
-        self.catch_time = math.nan  # s, the controller's own figure (its DONE event)
-        self.energy_error_catch = math.nan
-        self.peak_accel = 0.0
-        self.last_state: ObjectState | None = None
-        self.last_wall = time.monotonic()  # when the graph last advanced (a new step)
-        self.finished = threading.Event()
-        self.steps = 0
-        self.armed = False  # set once the controller accepted this episode's goal
-        self.reason = ""  # the controller's reason, from /swingup/controller/phase
-        self.fault = ""  # the simulator's reason it stopped, from /swingup/sim/fault
-        self.last_command_t = math.inf  # sim stamp of the latest command's state
-        self._last_cmd_step = -1
-        self._ran = False  # an active phase was seen
+    def on_status(self, msg: SimStatus) -> None:
+        if msg.episode == self.number:
+            self.status = msg
+            self.changed.set()
 
-    def on_command(self, msg: GripperCommand, state: ObjectState | None) -> None:
-        reached = state.step + 1 if state is not None else msg.step
-        if msg.step <= self._last_cmd_step or msg.step > reached:
-            return
-        if msg.phase in (GripperCommand.DONE, GripperCommand.ABORTED) and not (
-                self.armed or self._ran):
-            return  # the controller's verdict on the previous episode, before arming
-        self._last_cmd_step = msg.step
-        if msg.phase not in (GripperCommand.IDLE, GripperCommand.DONE,
-                             GripperCommand.ABORTED):
-            self._ran = True
-        t = _stamp(msg)
-        self.last_command_t = t if math.isinf(self.last_command_t) else max(
-            self.last_command_t, t)
-        if msg.phase == GripperCommand.IMPACT and math.isnan(self.t_impact):
-            self.t_impact = t
-        if msg.phase == GripperCommand.CATCH and math.isnan(self.t_catch):
-            self.t_catch = t
-            if state is not None:
-                self.energy_error_catch = state.energy - state.energy_goal
-        self.phase = msg.phase
-        if msg.phase in (GripperCommand.DONE, GripperCommand.ABORTED):
-            self.finished.set()
+    @property
+    def ended(self) -> bool:
+        """The simulator says the episode is over (arm at rest, or held by a fault)."""
+        return self.status is not None and self.status.state in (SimStatus.AT_REST,
+                                                                 SimStatus.HELD)
 
-    def on_state(self, msg: ObjectState) -> None:
-        if self.last_state is None or msg.step != self.last_state.step:
-            self.last_wall = time.monotonic()  # re-published states do not count
-            self.steps += 1
-            if self._ran:
-                self.peak_accel = max(self.peak_accel, abs(msg.pivot_acceleration))
-        self.last_state = msg
+    @property
+    def fault(self) -> SimStatus | None:
+        held = self.status is not None and self.status.state == SimStatus.HELD
+        return self.status if held and self.status.fault != SimStatus.FAULT_NONE else None
 
-    def on_event(self, event: dict) -> None:
-        self.reason = event.get("reason") or self.reason
-        if event.get("phase") == "DONE" and event.get("catch_time") is not None:
-            self.catch_time = float(event["catch_time"])
-        if event.get("phase") in ("DONE", "ABORTED") and event.get("peak_pivot_acceleration"):
-            # The controller saw every step; under load this node may drop states.
-            self.peak_accel = float(event["peak_pivot_acceleration"])
+    def on_phase(self, phase: ControllerPhase) -> RegraspAction.Feedback:
+        stamp = phase.stamp.sec + 1e-9 * phase.stamp.nanosec
+        if phase.phase == GripperCommand.IMPACT and math.isnan(self.impact_stamp):
+            self.impact_stamp = stamp
+        self.phase = phase.phase
+        self.changed.set()
+        since = stamp - self.impact_stamp if math.isfinite(self.impact_stamp) else 0.0
+        # Per-step figures (theta, energy) are the simulator's topics, which the
+        # supervisor no longer follows: NaN, as the message allows.
+        return RegraspAction.Feedback(phase=phase.phase, sim_time=since, theta=math.nan,
+                                      theta_dot=math.nan, energy_error=math.nan)
 
-    def caught_after(self) -> float:
-        """Catch time, s: the controller's figure, else from the command stamps."""
-        if math.isfinite(self.catch_time):
-            return self.catch_time
-        return self.t_catch - self.t_impact
+
+class Caller:
+    """The one who asked: action feedback and cancel, or nothing for a service call."""
+
+    def feedback(self, _fb: RegraspAction.Feedback) -> None:
+        pass
+
+    def cancelled(self) -> bool:
+        return False
+
+
+class ActionCaller(Caller):
+    def __init__(self, handle: Any) -> None:
+        self.handle = handle
+
+    def feedback(self, fb: RegraspAction.Feedback) -> None:
+        self.handle.publish_feedback(fb)
+
+    def cancelled(self) -> bool:
+        return self.handle.is_cancel_requested
+
+
+class Liveness:
+    """Asks a node for a parameter now and then; ``lost`` once it has not answered for
+    ``stall_s`` of wall time (a killed node's DDS endpoints linger, its answers do not)."""
+
+    def __init__(self, client: Any, stall_s: float) -> None:
+        self.client = client
+        self.stall_s = stall_s
+        self.period = stall_s / 5.0
+        self.answered = time.monotonic()
+        self._asked = -math.inf
+        self._future = None
+
+    def poll(self) -> None:
+        if self._future is not None and self._future.done():
+            if self._future.exception() is None:
+                self.answered = time.monotonic()
+            self._future = None
+        now = time.monotonic()
+        if self._future is None and now - self._asked >= self.period:
+            self._asked = now
+            self._future = self.client.call_async(GetParameters.Request(names=["use_sim_time"]))
+
+    @property
+    def lost(self) -> bool:
+        return time.monotonic() - self.answered > self.stall_s
 
 
 class Supervisor(Node):
     def __init__(self) -> None:
         super().__init__("supervisor")
         self.cfg = ros_params.declare(self, SupervisorConfig)
-        self.bar = ros_params.declare(self, BarParams, "bar.")
-        self.ctrl = ros_params.declare(self, ControllerConfig, "controller.")
-        # The arm's kinematic model (as a real cell would have its robot's): where the
-        # pivot can travel at a pitch, so that the swing is placed to fit (request.plan).
-        self.sim_cfg = ros_params.declare(self, SimConfig, "sim.")
-        self.geometry = arm_model.build_arm(self.bar, self.sim_cfg.gripper_length).geometry
+        ros_params.guard(self, {"": SupervisorConfig})  # refused at run time as at start
         self._busy = threading.Lock()
         self._regrasps = 0  # regrasps run by this supervisor (names the episode bags)
         self._episode: Episode | None = None
-        self._cancel = threading.Event()
-        self._cancel_reason = ""
-        self.bags = EpisodeBags(self, self.cfg.bag_dir, self.cfg.record_episodes,
-                                self.cfg.first_bag_path)
+        self._status: SimStatus | None = None  # the latest, of any episode
+        self._status_lock = threading.Lock()
+        self._next_bag = self.cfg.first_bag_path
+        self._bags = None
         self._wire()
         self.get_logger().info("supervisor ready: /swingup/regrasp (service and action)")
 
     def _wire(self) -> None:
-        # The 1 kHz topics go to a node of their own on the EventsExecutor (see _spin): on
-        # this node's MultiThreadedExecutor they cost 0.4-1.2 ms of CPU per step, more than
-        # the simulator, which starved the rest of the graph on 2 cores (docs/performance.md).
-        self.monitor = Node("supervisor_monitor", context=self.context)
-        qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        sub = self.monitor.create_subscription
-        sub(ObjectState, "/swingup/object_state", self._on_state, qos)
-        sub(GripperCommand, "/swingup/command", self._on_command, qos)
-        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        sub(String, "/swingup/controller/phase", self._on_phase, latched)
-        sub(String, "/swingup/sim/fault", self._on_fault, latched)
+        # Requests get a group of their own, the clients' answers and the status another:
+        # a regrasp blocks one request thread while its futures complete on the others.
         requests = ReentrantCallbackGroup()
-        self.clients_group = ReentrantCallbackGroup()
-        self.reset_client = self.create_client(ResetSim, "/swingup/sim/reset",
-                                               callback_group=self.clients_group)
-        self.arm_client = self.create_client(ArmController, "/swingup/controller/arm",
-                                             callback_group=self.clients_group)
-        self.cancel_client = self.create_client(Trigger, "/swingup/controller/cancel",
-                                                callback_group=self.clients_group)
+        answers = ReentrantCallbackGroup()
+        client = functools.partial(self.create_client, callback_group=answers)
+        self.reset_client = client(ResetSim, RESET_SERVICE)
+        self.params = {node: client(GetParameters, f"{node}/get_parameters")
+                       for node in (CONTROLLER, SIMULATOR)}
+        self.pings = {node: client(GetParameters, f"{node}/get_parameters")
+                      for node in (CONTROLLER, SIMULATOR)}
+        self.execute = ActionClient(self, ExecuteRegrasp, EXECUTE_ACTION,
+                                    callback_group=answers)
+        self.create_subscription(SimStatus, STATUS_TOPIC, self._on_status, LATCHED,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         # A deep request queue: the default (keep-last 10) silently drops requests beyond
         # the tenth when many clients ask at once, and those clients never get an answer.
         crowd = QoSProfile(depth=REQUEST_QUEUE, reliability=ReliabilityPolicy.RELIABLE)
@@ -213,250 +268,282 @@ class Supervisor(Node):
                             qos_profile=crowd, callback_group=requests)
         self.action = ActionServer(
             self, RegraspAction, "/swingup/regrasp", self._on_action,
-            goal_callback=self._on_goal, cancel_callback=lambda _h: CancelResponse.ACCEPT,
+            goal_callback=lambda _g: GoalResponse.ACCEPT,
+            cancel_callback=lambda _h: CancelResponse.ACCEPT,
             goal_service_qos_profile=crowd, callback_group=requests)
-        self._last_state: ObjectState | None = None
 
-    # ---- subscriptions -------------------------------------------------------------
-    def _on_state(self, msg: ObjectState) -> None:
-        self._last_state = msg
-        episode = self._episode
-        if episode is not None and msg.episode == episode.episode:
-            episode.on_state(msg)
+    @property
+    def bags(self):
+        """The recorder's client, made on first use (only when recording)."""
+        if self._bags is None:
+            from swingup_supervisor.episode_bags import EpisodeBags
 
-    def _event_of_this_episode(self, msg: String) -> tuple[Episode, dict] | None:
-        """A JSON event (phase, fault) and the running episode, if it is about that one."""
-        episode = self._episode
-        try:
-            event = json.loads(msg.data)
-        except ValueError:
-            return None
-        if episode is None or not isinstance(event, dict) or \
-                event.get("episode") != episode.episode:
-            return None
-        return episode, event
+            self._bags = EpisodeBags(self)
+        return self._bags
 
-    def _on_phase(self, msg: String) -> None:
-        """The controller's phase changes: the reason an episode aborted."""
-        found = self._event_of_this_episode(msg)
-        if found is not None:
-            found[0].on_event(found[1])
+    def _on_status(self, msg: SimStatus) -> None:
+        with self._status_lock:
+            self._status = msg
+            episode = self._episode
+            if episode is not None:
+                episode.on_status(msg)
 
-    def _on_fault(self, msg: String) -> None:
-        """The simulator could not go on (the pivot at the workspace edge): abort at once
-        with its reason rather than waiting ``stall_wall_s`` for a state that never comes."""
-        found = self._event_of_this_episode(msg)
-        if found is not None:
-            found[0].fault = str(found[1].get("reason") or "unknown fault")
-
-    def _on_command(self, msg: GripperCommand) -> None:
-        episode = self._episode
-        if episode is not None and msg.episode == episode.episode:
-            episode.on_command(msg, episode.last_state)
+    def _follow_episode(self, number: int) -> Episode:
+        """The episode's view, with its status if the simulator published it before the
+        reset's answer reached this node (latched, so it is the latest)."""
+        episode = Episode(number)
+        with self._status_lock:
+            self._episode = episode
+            if self._status is not None:
+                episode.on_status(self._status)
+        return episode
 
     # ---- requests ------------------------------------------------------------------
     def _on_service(self, request: Regrasp.Request, response: Regrasp.Response):
-        result = self._regrasp(request, feedback=None)
-        return _fill(response, result)
-
-    def _on_goal(self, _goal) -> GoalResponse:
-        # Busy goals are accepted and then answered with success=false and the reason, so
-        # an action client learns *why*, as a service caller does.
-        return GoalResponse.ACCEPT
+        return self._regrasp(request, Caller()).fill(response)
 
     def _on_action(self, handle) -> RegraspAction.Result:
-        def feedback(fb: RegraspAction.Feedback) -> bool:
-            handle.publish_feedback(fb)
-            return handle.is_cancel_requested
-
-        result = self._regrasp(handle.request, feedback=feedback)
-        if handle.is_cancel_requested:
+        # Busy goals are accepted and then answered with the BUSY code and the reason, so
+        # an action client learns *why*, as a service caller does.
+        record = self._regrasp(handle.request, ActionCaller(handle))
+        if record.verdict.reason == Reason.CANCELED:
             handle.canceled()
-        elif result["success"]:
+        elif record.verdict.outcome == Outcome.SUCCESS:
             handle.succeed()
         else:
             handle.abort()
-        return _fill(RegraspAction.Result(), result)
+        return record.fill(RegraspAction.Result())
 
-    def _regrasp(self, request: Any, feedback) -> dict[str, Any]:
+    def _regrasp(self, request: Any, caller: Caller) -> Record:
         if not self._busy.acquire(blocking=False):
             running = self._episode
-            what = f" (episode {running.episode})" if running else ""
-            return _refusal("busy: another regrasp is running" + what + "; try again when "
-                            "it has finished")
+            what = f" (episode {running.number})" if running else ""
+            return refused(Reason.BUSY, "busy: another regrasp is running" + what +
+                           "; try again when it has finished")
         try:
+            self.cfg = ros_params.read(self, SupervisorConfig)  # guarded when set
             try:
+                live = self._live_config()
                 regrasp = plan(request.theta_initial, request.theta_goal, request.pitch,
                                request.gain, request.impact, request.tolerance,
-                               request.timeout, self.bar, self.ctrl, self._travel)
+                               request.timeout, live.bar, live.ctrl,
+                               functools.partial(_travel, live))
             except RequestError as exc:
-                return _refusal(str(exc))
-            return self._run(regrasp, feedback)
+                return refused(exc.reason, str(exc))
+            return self._run(regrasp, caller)
         except Exception as exc:  # a bug must not kill the node that serves everyone
             self.get_logger().error(f"regrasp failed unexpectedly: {exc!r}")
-            return _refusal(f"internal error: {exc!r}", phase="ABORTED")
+            return Record(Verdict.failed(Reason.INTERNAL_ERROR, f"internal error: {exc!r}"),
+                          final_phase="ABORTED")
         finally:
             self._episode = None
             self._busy.release()
 
-    def _travel(self, psi: float) -> tuple[float, float]:
-        """The pivot's horizontal range at pitch ``psi`` on the simulator's start line."""
-        _, z = arm_model.default_pivot(self.geometry, psi)
-        return arm_model.travel_limits(self.geometry, z, psi, self.sim_cfg.singularity_margin)
+    def _live_config(self) -> LiveConfig:
+        """The controller's bar and tuning and the simulator's arm, as they are now."""
+        ctrl = self._parameters(CONTROLLER, {"bar.": BarParams, "controller.": ControllerConfig})
+        sim = self._parameters(SIMULATOR, {"sim.": SimConfig})
+        try:
+            return LiveConfig(build(BarParams, ctrl, "bar."),
+                              build(ControllerConfig, ctrl, "controller."),
+                              build(SimConfig, sim, "sim."))
+        except ConfigError as exc:  # the owners validate: only a schema mismatch lands here
+            raise RequestError(f"the nodes' parameters do not fit: {exc}",
+                               Reason.UNAVAILABLE) from None
+
+    def _parameters(self, node: str, groups: dict[str, type]) -> dict[str, Any]:
+        """``{name: value}`` of every field of ``groups`` on ``node`` (GetParameters)."""
+        names = [prefix + f for prefix, cls in groups.items()
+                 for f in cls.__dataclass_fields__]
+        wait = self.cfg.service_wait_wall_s
+        try:
+            response = service_call.call(self.params[node], GetParameters.Request(names=names),
+                                         f"{node} parameters", wait, wait, attempts=2)
+        except CallError as exc:
+            raise RequestError(str(exc), Reason.UNAVAILABLE) from None
+        if len(response.values) != len(names):
+            raise RequestError(f"{node} answered {len(response.values)} of {len(names)} "
+                               "parameters", Reason.UNAVAILABLE)
+        values = {name: parameter_value_to_python(value)
+                  for name, value in zip(names, response.values, strict=True)}
+        missing = [name for name, value in values.items() if value is None]
+        if missing:
+            raise RequestError(f"{node} does not declare {', '.join(missing)}",
+                               Reason.UNAVAILABLE)
+        return values
 
     # ---- one regrasp ---------------------------------------------------------------
-    def _run(self, regrasp: RegraspPlan, feedback) -> dict[str, Any]:
-        log = self.get_logger()
-        log.info(f"regrasp {math.degrees(regrasp.theta_initial):.1f} -> "
-                 f"{math.degrees(regrasp.theta_goal):.1f} deg at pitch "
-                 f"{math.degrees(regrasp.pitch):.1f} deg ({regrasp.pitch_reason})")
-        # The bag opens before the reset, so that it holds the episode's first state.
-        self._regrasps += 1
-        bag_path = self.bags.start(self._regrasps, regrasp)
-        episode: Episode | None = None
+    def _run(self, regrasp: RegraspPlan, caller: Caller) -> Record:
+        self.get_logger().info(
+            f"regrasp {math.degrees(regrasp.theta_initial):.1f} -> "
+            f"{math.degrees(regrasp.theta_goal):.1f} deg at pitch "
+            f"{math.degrees(regrasp.pitch):.1f} deg ({regrasp.pitch_reason})")
+        wait = self.cfg.service_wait_wall_s
         try:
-            reset = self._call(self.reset_client, ResetSim.Request(
+            reset = service_call.call(self.reset_client, ResetSim.Request(
                 theta_initial=regrasp.theta_initial, pitch=regrasp.pitch,
                 theta_goal=regrasp.theta_goal, pivot_x=regrasp.pivot_x),
-                "simulator reset (/swingup/sim/reset)")
-            if isinstance(reset, str):
-                return _refusal(reset, phase="ABORTED", pitch=regrasp.pitch, bag=bag_path)
-            if not reset.success:
-                return _refusal(f"the simulator refused the reset: {reset.message}",
-                                pitch=regrasp.pitch, bag=bag_path)
-            episode = Episode(reset.episode)
-            self._episode = episode
-            armed = self._call(self.arm_client, ArmController.Request(
-                episode=reset.episode, theta_goal=regrasp.theta_goal, pitch=regrasp.pitch,
-                gain=regrasp.gain, impact=regrasp.impact, tolerance=regrasp.tolerance,
-                timeout=regrasp.timeout), "controller arming (/swingup/controller/arm)")
-            if isinstance(armed, str) or not armed.success:
-                why = armed if isinstance(armed, str) else armed.message
-                return _refusal(f"the controller was not armed: {why}", phase="ABORTED",
-                                pitch=regrasp.pitch, bag=bag_path)
-            episode.armed = True
-            why = self._wait(episode, regrasp, feedback)
+                f"the simulator reset ({RESET_SERVICE})", wait, wait, attempts=4)
+        except CallError as exc:
+            return refused(Reason.UNAVAILABLE, str(exc), pitch_used=regrasp.pitch)
+        if not reset.success:
+            return refused(Reason.BAD_REQUEST, f"the simulator refused the reset: "
+                           f"{reset.message}", pitch_used=regrasp.pitch)
+        episode = self._follow_episode(reset.episode)
+        self._regrasps += 1
+        start_ns = reset.first_publish_time.sec * 10**9 + reset.first_publish_time.nanosec
+        bag, not_recorded = self._start_bag(regrasp, start_ns)
+        try:
+            record = self._execute(regrasp, episode, caller)
         finally:
-            if episode is not None and self.bags.recording:
-                self._let_settle(episode)
-            self.bags.stop()
-        return self._result(episode, regrasp, why, bag_path)
+            recorded, why = self._stop_bag(bag)
+        record.pitch_used = regrasp.pitch
+        record.bag_path, record.recorded = (recorded or bag), bool(recorded)
+        why = why or not_recorded
+        if why:
+            record.message = f"{record.message or record.verdict.text} (not recorded: {why})"
+        return record
 
-    def _let_settle(self, episode: Episode) -> None:
-        """Wait until the simulator holds (no new step for ``bag_tail_wall_s``), at most
-        ``bag_tail_max_wall_s``, so that the bag ends on a whole step: stopped at once, it
-        could end between a step's /clock tick and its state (the simulator still settles
-        the arm after DONE, and a safe stop runs on by itself)."""
-        quiet, deadline = self.cfg.bag_tail_wall_s, time.monotonic() + self.cfg.bag_tail_max_wall_s
-        while time.monotonic() < deadline:
-            idle = time.monotonic() - episode.last_wall
-            if idle >= quiet:
-                return
-            time.sleep(quiet - idle)
+    # ---- the episode's bag ---------------------------------------------------------
+    def _start_bag(self, regrasp: RegraspPlan, start_ns: int) -> tuple[str, str]:
+        """(path, "") of the started bag, ("", why) when not recording."""
+        if not self.cfg.record_episodes:
+            return "", ""
+        path = self._bag_path(regrasp)
+        try:
+            return self.bags.start(str(path), start_ns), ""
+        except Exception as exc:  # episode_bags raises with a one-line reason
+            self.get_logger().warn(f"not recording regrasp {self._regrasps}: {exc}")
+            return "", str(exc)
 
-    def _call(self, client, request, what: str):
-        # Reset and arm are idempotent (same request, same outcome), so a lost answer is
-        # asked for again rather than failing the regrasp.
+    def _stop_bag(self, bag: str) -> tuple[str, str]:
+        """(path of the complete bag or "", why it is not complete or "")."""
+        if not bag:
+            return "", ""
+        lost = self.bags.lost()
+        result = self.bags.stop()
+        lost = lost or self.bags.lost()
+        if lost or not result.complete:
+            return "", lost or result.text or "the bag is incomplete"
+        return result.path, ""
+
+    def _bag_path(self, regrasp: RegraspPlan) -> Path:
+        if self._next_bag:
+            path, self._next_bag = Path(self._next_bag), ""
+            return path.resolve()
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        name = (f"regrasp_{stamp}_{self._regrasps:04d}_{_deg(regrasp.theta_initial)}_to_"
+                f"{_deg(regrasp.theta_goal)}")
+        return (Path(self.cfg.bag_dir) / name).resolve()
+
+    # ---- the controller's goal -----------------------------------------------------
+    def _execute(self, regrasp: RegraspPlan, episode: Episode, caller: Caller) -> Record:
+        """Send the goal, follow it to its result and the episode's end; the record."""
+        goal = ExecuteRegrasp.Goal(
+            episode=episode.number, theta_goal=regrasp.theta_goal, pitch=regrasp.pitch,
+            gain=regrasp.gain, impact=regrasp.impact, tolerance=regrasp.tolerance,
+            timeout=regrasp.timeout)
         wait = self.cfg.service_wait_wall_s
-        return service_call.call(client, request, what, wait, wait, attempts=4)
+        if not self.execute.wait_for_server(timeout_sec=wait):
+            return refused(Reason.UNAVAILABLE, f"the controller's {EXECUTE_ACTION} is not "
+                           "available: is the controller running?", final_phase="ABORTED")
+        sent = self.execute.send_goal_async(
+            goal, feedback_callback=lambda fb: caller.feedback(episode.on_phase(fb.feedback.phase)))
+        if not service_call.wait(sent, wait):
+            return refused(Reason.UNAVAILABLE, f"the controller did not answer the goal "
+                           f"within {wait:g} s", final_phase="ABORTED")
+        handle = sent.result()
+        if not handle.accepted:
+            return refused(Reason.UNAVAILABLE, "the controller refused the goal",
+                           final_phase="ABORTED")
+        return self._follow(handle, episode, caller)
 
-    def _wait(self, episode: Episode, regrasp: RegraspPlan, feedback) -> str:
-        """Block until DONE/ABORTED; returns "" or the supervisor's own abort reason."""
-        limit = regrasp.timeout + self.ctrl.settle_timeout_s + self.cfg.settle_margin_s
-        t0: float | None = None
-        last_fb = -1
-        while not episode.finished.wait(0.02):
-            if episode.fault:
-                return self._abort(f"the simulator stopped: {episode.fault}")
-            state = episode.last_state
-            if state is not None:
-                t0 = _stamp(state) if t0 is None else t0
-                if _stamp(state) - t0 > limit:
-                    return self._abort(f"no DONE within {limit:.2f} s of sim time")
-                # The simulator is the judge of lost commands: it advances only on valid
-                # ones (lockstep) and enters its safe state when they stop (its watchdog),
-                # so the supervisor need not count every command under load.
-                if episode.armed and state.safe_stop:
-                    gap = _stamp(state) - episode.last_command_t
-                    return self._abort(self._lost_controller(episode, state, gap))
-            if time.monotonic() - episode.last_wall > self.cfg.stall_wall_s:
-                return self._abort(self._stall_reason(episode))
-            if feedback is not None and state is not None and \
-                    episode.steps - last_fb >= self.cfg.feedback_every:
-                last_fb = episode.steps
-                if feedback(_feedback(episode, state, t0)):
-                    return self._abort("cancelled by the client")
-        return ""
+    def _follow(self, handle: Any, episode: Episode, caller: Caller) -> Record:
+        """Wait for the goal's result and the simulator's end of the episode."""
+        result = handle.get_result_async()
+        result.add_done_callback(lambda _f: episode.changed.set())
+        alive = {node: Liveness(client, self.cfg.stall_wall_s)
+                 for node, client in self.pings.items()}
+        own: Verdict | None = None  # the supervisor's own reason to end the regrasp
+        # Once the result is in (or the supervisor ends the regrasp), the rest comes within
+        # ``service_wait_wall_s`` or not at all: a guard, so that the caller gets an answer.
+        deadline = math.inf
+        while not (result.done() and (episode.ended or own is not None)):
+            if time.monotonic() > deadline:
+                self.get_logger().warn(
+                    "the simulator did not report the episode's end" if result.done() else
+                    "the controller did not answer the cancel")
+                break
+            episode.changed.wait(alive[CONTROLLER].period)
+            episode.changed.clear()
+            for node in alive.values():
+                node.poll()
+            if own is None:
+                own = self._why_stop(episode, caller, alive)
+                if own is not None:
+                    self.get_logger().warn(f"ending the regrasp: {own.text}")
+                    handle.cancel_goal_async()  # the controller clamps the bar and brakes
+            if own is not None and own.reason == Reason.CONTROLLER_LOST and not result.done():
+                break  # nobody is left to answer the cancel
+            if (result.done() or own is not None) and math.isinf(deadline):
+                deadline = time.monotonic() + self.cfg.service_wait_wall_s
+        return _record(result.result().result if result.done() else None, own)
 
-    def _lost_controller(self, episode: Episode, state: ObjectState, gap: float) -> str:
-        return (f"the controller stopped answering: no command for {max(gap, 0.0) * 1e3:.0f} "
-                f"ms of sim time (last in phase "
-                f"{PHASE_NAMES.get(episode.phase, episode.phase)}); the simulator went to "
-                f"its safe state (bar clamped, arm braking)")
-
-    def _stall_reason(self, episode: Episode) -> str:
-        last = episode.last_state
-        what = "no state from the simulator" if last is None else \
-            f"no new state from the simulator (last: step {last.step})"
-        return (f"{what} for {self.cfg.stall_wall_s:g} s of wall time, in phase "
-                f"{PHASE_NAMES.get(episode.phase, episode.phase)}: the simulator stopped or "
-                f"the graph is stuck")
-
-    def _abort(self, reason: str) -> str:
-        self.get_logger().warn(f"aborting the regrasp: {reason}")
-        # Short waits: when the controller is the one that died there is nobody to cancel.
-        service_call.call(self.cancel_client, Trigger.Request(), "controller cancel", 0.5, 1.0)
-        return reason
-
-    def _result(self, episode: Episode, regrasp: RegraspPlan, why: str,
-                bag: str) -> dict[str, Any]:
-        state = episode.last_state
-        done = episode.phase == GripperCommand.DONE and not why
-        theta = state.theta if state is not None else math.nan
-        theta_dot = state.theta_dot if state is not None else math.nan
-        if done:
-            # The controller's DONE event carries its catch time; it may trail the command.
-            deadline = time.monotonic() + 0.5
-            while not math.isfinite(episode.catch_time) and time.monotonic() < deadline:
-                time.sleep(0.01)
-            message = (f"regrasped to {math.degrees(theta):.2f} deg (goal "
-                       f"{math.degrees(regrasp.theta_goal):.2f} deg), caught at "
-                       f"{episode.caught_after():.3f} s")
-        else:
-            if not why:
-                time.sleep(0.1)  # the phase event may trail the command by a moment
-            message = why or "the controller aborted the regrasp: " + (
-                episode.reason or f"phase {PHASE_NAMES.get(episode.phase, episode.phase)}")
-        return {
-            "success": done, "message": message, "theta_final": theta,
-            "theta_dot_final": theta_dot, "catch_time": episode.caught_after(),
-            "pitch_used": regrasp.pitch, "bag_path": bag,
-            "final_phase": "DONE" if done else "ABORTED",
-            "energy_error_final": episode.energy_error_catch,
-            "peak_pivot_acceleration": episode.peak_accel,
-            "linear_slip_count": state.linear_slip_count if state is not None else 0,
-        }
+    def _why_stop(self, episode: Episode, caller: Caller,
+                  alive: dict[str, Liveness]) -> Verdict | None:
+        """The supervisor's reason to end the regrasp now, if any."""
+        fault = episode.fault
+        if fault is not None:
+            reason = FAULT_REASONS.get(fault.fault, Reason.OTHER)
+            who = "the controller stopped answering" if reason == Reason.CONTROLLER_LOST \
+                else "the simulator stopped"
+            return Verdict.failed(reason, f"{who}: {fault.text}")
+        if caller.cancelled():
+            return Verdict.failed(Reason.CANCELED, "cancelled by the client")
+        for node, reason in ((SIMULATOR, Reason.SIMULATOR_LOST),
+                             (CONTROLLER, Reason.CONTROLLER_LOST)):
+            if alive[node].lost:
+                return Verdict.failed(reason, f"{node} has not answered for "
+                                      f"{self.cfg.stall_wall_s:g} s of wall time: is it running?")
+        return None
 
 
-def _feedback(episode: Episode, state: ObjectState, t0: float | None):
-    return RegraspAction.Feedback(
-        phase=episode.phase, sim_time=_stamp(state) - (t0 or _stamp(state)),
-        theta=state.theta, theta_dot=state.theta_dot,
-        energy_error=state.energy - state.energy_goal)
+def _record(result: ExecuteRegrasp.Result | None, own: Verdict | None) -> Record:
+    """The answer from the controller's result (its figures, its energy error: the
+    supervisor computes none) and the supervisor's own reason, which wins when it has one."""
+    if result is None:
+        return Record(own or Verdict.failed(Reason.CONTROLLER_LOST, "no result"),
+                      final_phase="ABORTED")
+    verdict = Verdict(Outcome(result.outcome.outcome), Reason(result.outcome.reason),
+                      result.outcome.text)
+    if own is not None and verdict.outcome != Outcome.SUCCESS:
+        verdict = own if own.reason != Reason.CANCELED or verdict.reason != Reason.CANCELED \
+            else verdict
+    done = result.final_phase == GripperCommand.DONE
+    return Record(
+        verdict, final_phase="DONE" if done else "ABORTED", theta_final=result.theta_final,
+        theta_dot_final=result.theta_dot_final, catch_time=result.catch_time,
+        energy_error_final=result.energy_error_final,
+        peak_pivot_acceleration=result.peak_pivot_acceleration,
+        linear_slip_count=result.linear_slip_count,
+        message=_success_text(result) if verdict.outcome == Outcome.SUCCESS else "")
 
 
-def _refusal(message: str, phase: str = "REJECTED", pitch: float = math.nan,
-             bag: str = "") -> dict[str, Any]:
-    return {"success": False, "message": message, "theta_final": math.nan,
-            "theta_dot_final": math.nan, "catch_time": math.nan, "pitch_used": pitch,
-            "bag_path": bag, "final_phase": phase, "energy_error_final": math.nan,
-            "peak_pivot_acceleration": 0.0, "linear_slip_count": 0}
+def _success_text(result: ExecuteRegrasp.Result) -> str:
+    return (f"regrasped to {math.degrees(result.theta_final):.2f} deg, caught at "
+            f"{result.catch_time:.3f} s")
 
 
-def _fill(msg: Any, result: dict[str, Any]) -> Any:
-    for key, value in result.items():
-        setattr(msg, key, value)
-    return msg
+def _travel(live: LiveConfig, psi: float) -> tuple[float, float]:
+    """The pivot's horizontal range at pitch ``psi`` on the simulator's start line."""
+    geometry = _geometry(live.bar, live.sim.gripper_length)
+    _, z = arm_model.default_pivot(geometry, psi)
+    return arm_model.travel_limits(geometry, z, psi, live.sim.singularity_margin)
+
+
+def _deg(angle: float) -> str:
+    value = round(math.degrees(angle))
+    return f"m{-value}" if value < 0 else f"{value}"
 
 
 def main(args: list[str] | None = None) -> int:
@@ -465,23 +552,18 @@ def main(args: list[str] | None = None) -> int:
 
 
 def _spin(node: Supervisor) -> None:
-    """Several threads for the requests (a regrasp blocks one while refusals go on) and one
-    EventsExecutor thread for the monitor node's 1 kHz topics."""
-    stop = threading.Event()
-    topics = threading.Thread(target=ros_params.spin_events, args=(node.monitor, stop),
-                              name="supervisor_topics", daemon=True)
-    topics.start()
-    executor = MultiThreadedExecutor(num_threads=4)
+    """Several threads: a regrasp blocks one while refusals and its futures go on."""
+    executor = MultiThreadedExecutor(num_threads=6)
     executor.add_node(node)
     try:
         executor.spin()
     finally:
-        node.bags.stop()  # finalise an episode bag left open by Ctrl-C
-        stop.set()
-        topics.join(timeout=2.0)
+        if node._bags is not None:
+            node._bags.stop()  # finalise an episode bag left open by Ctrl-C
         executor.shutdown()
-        node.monitor.destroy_node()
 
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
