@@ -29,8 +29,6 @@ def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
 
 
 def regrasp(node, theta_from: float, theta_to: float, pitch: float | None, **kw) -> dict:
-    response = call(node, build_request(theta_from, theta_to, pitch, **kw))
-    assert not isinstance(response, str), response
-    return as_dict(response)
+    return as_dict(call(node, build_request(theta_from, theta_to, pitch, **kw)))
 
 

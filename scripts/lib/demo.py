@@ -21,6 +21,7 @@ import rclpy
 from graph import Graph
 
 from swingup_supervisor.regrasp_client import as_dict, build_request, call, describe
+from swingup_supervisor.service_call import CallError
 
 PAPER_CASE = (80.0, -110.0, 130.0)
 
@@ -84,16 +85,17 @@ def run(args: argparse.Namespace) -> int:
         rclpy.init()
         node = rclpy.create_node("demo_client")
         t0 = time.monotonic()
-        response = call(node, build_request(theta_from, theta_to, pitch))
-        node.destroy_node()
-        if isinstance(response, str):
-            print(f"demo: {response}", file=sys.stderr)
+        try:
+            result = as_dict(call(node, build_request(theta_from, theta_to, pitch)))
+        except CallError as exc:
+            print(f"demo: {exc}", file=sys.stderr)
             _show_dead(graph)
         else:
-            result = as_dict(response)
             print(describe(result))
             print(f"demo: the regrasp took {time.monotonic() - t0:.1f} s of wall time",
                   flush=True)
+        finally:
+            node.destroy_node()
     except KeyboardInterrupt:
         print("\ndemo: interrupted; stopping the nodes", file=sys.stderr, flush=True)
     finally:

@@ -25,6 +25,7 @@ import rclpy
 from graph import Graph
 
 from swingup_supervisor.regrasp_client import as_dict, build_request, call
+from swingup_supervisor.service_call import CallError
 
 CASES = ((80.0, -110.0, 130.0), (-80.0, 110.0, 130.0))
 NODES = ("simulator", "controller", "supervisor", "bag_recorder")
@@ -68,9 +69,10 @@ def run(args: argparse.Namespace) -> dict:
         t0 = time.monotonic()
         for k in range(1, args.count + 1):
             theta_from, theta_to, pitch = CASES[k % len(CASES)]
-            response = call(node, build_request(theta_from, theta_to, pitch))
-            result = as_dict(response) if not isinstance(response, str) else {
-                "success": False, "message": response}
+            try:
+                result = as_dict(call(node, build_request(theta_from, theta_to, pitch)))
+            except CallError as exc:
+                result = {"success": False, "message": str(exc)}
             report["regrasps"] = k
             if not result["success"]:
                 report["failures"].append({"regrasp": k, "message": result["message"]})

@@ -3,7 +3,8 @@
     scripts/regrasp --from 80 --to -110 --pitch 130 [--json]
 
 Degrees at this edge, radians on the wire. Exit code 0 only when the regrasp succeeded,
-1 when it was refused or failed, 2 for bad arguments or no supervisor.
+1 when it was refused or failed, 2 for bad arguments or no supervisor. The JSON carries the
+typed outcome (``outcome``, ``reason``: RegraspOutcome's names) beside the sentence.
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ from typing import Any
 import rclpy
 from rclpy.node import Node
 
+from swingup_controller.outcome import Outcome, Reason
 from swingup_interfaces.srv import Regrasp
+from swingup_supervisor.service_call import CallError, Failure
 
 SERVICE = "/swingup/regrasp"
 
@@ -51,11 +54,12 @@ def _client(node: Node):
 
 
 def call(node: Node, request: Regrasp.Request, wait_service_s: float = 30.0,
-         wait_result_s: float = 300.0) -> Regrasp.Response | str:
-    """Call the supervisor, spinning ``node``; returns the response or why there was none."""
+         wait_result_s: float = 300.0) -> Regrasp.Response:
+    """Call the supervisor, spinning ``node``; the response, or :class:`CallError`."""
     client = _client(node)
     if not client.wait_for_service(timeout_sec=wait_service_s):
-        return f"no supervisor: {SERVICE} did not appear within {wait_service_s:g} s"
+        raise CallError(Failure.UNAVAILABLE, f"no supervisor: {SERVICE} did not appear "
+                        f"within {wait_service_s:g} s")
     if client.fresh:
         client.fresh = False
         settle = time.monotonic() + REPLY_DISCOVERY_S
@@ -67,7 +71,8 @@ def call(node: Node, request: Regrasp.Request, wait_service_s: float = 30.0,
         rclpy.spin_once(node, timeout_sec=0.1)
     if not future.done():
         client.remove_pending_request(future)
-        return f"the supervisor did not answer within {wait_result_s:g} s"
+        raise CallError(Failure.NO_ANSWER, f"the supervisor did not answer within "
+                        f"{wait_result_s:g} s")
     return future.result()
 
 
@@ -92,12 +97,16 @@ def as_dict(response: Regrasp.Response) -> dict[str, Any]:
         "energy_error_final_J": finite(response.energy_error_final),
         "peak_pivot_acceleration": finite(response.peak_pivot_acceleration),
         "linear_slip_count": int(response.linear_slip_count),
+        "outcome": Outcome(response.outcome.outcome).name,
+        "reason": Reason(response.outcome.reason).name,
+        "recorded": bool(response.recorded),
     }
 
 
 def describe(result: dict[str, Any]) -> str:
     """Human-readable lines for a result dict."""
-    verdict = "success" if result["success"] else f"FAILED ({result['final_phase']})"
+    verdict = "success" if result["success"] else \
+        f"{result['outcome']} ({result['reason']}, {result['final_phase']})"
     lines = [f"regrasp: {verdict}: {result['message']}"]
 
     def show(label: str, key: str, fmt: str) -> None:
@@ -111,7 +120,8 @@ def describe(result: dict[str, Any]) -> str:
     show("peak pivot accel [m/s^2]", "peak_pivot_acceleration", ".1f")
     show("E - E_d at catch [J]", "energy_error_final_J", ".5f")
     if result.get("bag"):
-        lines.append(f"  {'bag':<26}{result['bag']}")
+        recorded = "" if result.get("recorded") else " (incomplete)"
+        lines.append(f"  {'bag':<26}{result['bag']}{recorded}")
     return "\n".join(lines)
 
 
@@ -138,12 +148,12 @@ def main(argv: list[str] | None = None) -> int:
                                             timeout=args.timeout))
     except KeyboardInterrupt:
         return 130
+    except CallError as exc:
+        print(f"regrasp: {exc}", file=sys.stderr)
+        return 2
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    if isinstance(response, str):
-        print(f"regrasp: {response}", file=sys.stderr)
-        return 2
     result = as_dict(response)
     print(describe(result))
     if args.json:
