@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
+import rclpy
 from conftest import ros_env
 from graph import Graph  # scripts/lib, on sys.path via conftest
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
 
 from swingup_supervisor.regrasp_client import as_dict, build_request, call
 
@@ -32,3 +36,20 @@ def regrasp(node, theta_from: float, theta_to: float, pitch: float | None, **kw)
     return as_dict(call(node, build_request(theta_from, theta_to, pitch, **kw)))
 
 
+
+
+def set_parameter(node, target: str, name: str, value) -> tuple[bool, str]:
+    """``ros2 param set <target> <name> <value>``: (successful, reason)."""
+    client = node.create_client(SetParameters, f"{target}/set_parameters")
+    try:
+        assert client.wait_for_service(timeout_sec=30), f"no {target}"
+        future = client.call_async(SetParameters.Request(
+            parameters=[Parameter(name, value=value).to_parameter_msg()]))
+        deadline = time.monotonic() + 30
+        while not future.done() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert future.done(), f"{target} did not answer the parameter set"
+        result = future.result().results[0]
+        return result.successful, result.reason
+    finally:
+        node.destroy_client(client)

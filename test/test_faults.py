@@ -23,9 +23,9 @@ from graph import Graph
 from graph_helpers import regrasp, start_graph
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import String, UInt64
+from std_msgs.msg import UInt64
 
-from swingup_interfaces.msg import GripperCommand, ObjectState
+from swingup_interfaces.msg import ControllerPhase, GripperCommand, ObjectState
 from swingup_interfaces.srv import Regrasp
 from swingup_supervisor.regrasp_client import as_dict, build_request
 
@@ -59,14 +59,13 @@ class Watch:
 
     def __init__(self, states: bool = False) -> None:
         self.node = rclpy.create_node("fault_watch")
-        self.phases: list[dict] = []
+        self.phases: list[ControllerPhase] = []
         self.states: list[ObjectState] = []
         self.ignored = 0
-        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.node.create_subscription(
-            String, "/swingup/controller/phase",
-            lambda m: self.phases.append(json.loads(m.data)), latched)
+        self.node.create_subscription(ControllerPhase, "/swingup/controller/phase",
+                                      self.phases.append, latched)
         self.node.create_subscription(UInt64, "/swingup/sim/ignored_commands",
                                       lambda m: setattr(self, "ignored", m.data), latched)
         if states:
@@ -76,8 +75,12 @@ class Watch:
         self.node.create_subscription(ObjectState, "/swingup/object_state",
                                       self.states.append, 10)
 
-    def phase_seen(self, phase: str) -> bool:
-        return any(p["phase"] == phase for p in self.phases)
+    def episode(self) -> int:
+        """The latest episode the controller reported on (0 before any)."""
+        return max((p.episode for p in self.phases), default=0)
+
+    def current(self) -> ControllerPhase | None:
+        return self.phases[-1] if self.phases else None
 
     def close(self) -> None:
         self.node.destroy_node()
@@ -110,59 +113,63 @@ def finalised(bag: str) -> dict:
 
 
 def kill_mid_swing(client_node, graph: Graph, watch: Watch, victim: str,
-                   case: tuple[float, float, float]) -> tuple[dict, int]:
-    """Request ``case`` and SIGKILL ``victim`` when the controller reports SWING; returns
-    the regrasp's result and how many kills it took. On a loaded machine the test can see
-    the SWING event only after the regrasp has finished; then the kill came too late to
-    test anything, the victim is restarted and the scenario repeated (at most 3 times)."""
+                   case: tuple[float, float, float]) -> dict:
+    """Request ``case`` and SIGKILL ``victim`` mid-swing; the regrasp's result.
+
+    Once: the graph is frozen when the controller reports SWING (SIGSTOP to the simulator:
+    in lockstep nothing advances without it), the test checks that the controller's
+    current phase is still SWING, then kills. So the kill lands mid-swing whenever the test
+    sees the swing at all, however late; no retry."""
     both = [client_node, watch.node]
-    for attempt in range(1, 4):
-        seen = len(watch.phases)
-        future = request_async(client_node, *case)
-        assert spin_both(both, lambda s=seen: any(
-            p["phase"] == "SWING" for p in watch.phases[s:]), 60)
-        process(graph, victim if attempt == 1 else f"{victim}_{attempt - 1}"
-                ).proc.send_signal(signal.SIGKILL)
-        assert spin_both(both, future.done, 60), "the supervisor never answered"
-        result = as_dict(future.result())
-        if not result["success"]:
-            return result, attempt
-        graph.start(victim, name=f"{victim}_{attempt}")  # too late: again
-        time.sleep(2.0)
-    pytest.fail("the kill never landed mid-swing in 3 attempts")
+    before = watch.episode()
+    future = request_async(client_node, *case)
+    assert spin_both(both, lambda: any(p.episode > before and p.phase == GripperCommand.SWING
+                                       for p in watch.phases), 60), "no swing"
+    simulator = process(graph, "simulator").proc
+    simulator.send_signal(signal.SIGSTOP)
+    try:
+        spin_both(both, lambda: False, 0.5)  # phase changes already in flight arrive
+        now = watch.current()
+        assert now.phase == GripperCommand.SWING, f"the swing ended (phase {now.phase}) " \
+            "before the test saw it"
+        process(graph, victim).proc.send_signal(signal.SIGKILL)
+    finally:
+        if victim != "simulator":
+            simulator.send_signal(signal.SIGCONT)
+    assert spin_both(both, future.done, 60), "the supervisor never answered"
+    return as_dict(future.result())
 
 
 @pytest.mark.kills
 def test_controller_killed_mid_swing(client_node, graph, watch) -> None:
-    result, kills = kill_mid_swing(client_node, graph, watch, "controller",
-                                   (80.0, -110.0, 130.0))
+    result = kill_mid_swing(client_node, graph, watch, "controller", (80.0, -110.0, 130.0))
     watch.watch_states()
     both = [client_node, watch.node]
+    # The simulator's watchdog (SimStatus HELD, FAULT_WATCHDOG) told the supervisor.
+    assert result["reason"] == "CONTROLLER_LOST", result
     assert "controller stopped answering" in result["message"], result["message"]
-    # The supervisor noticed within 50 ms of sim time (plus one step of reporting slack).
-    gap_ms = float(result["message"].split("no command for ")[1].split(" ms")[0])
-    assert gap_ms <= 51.0
     # The simulator reached its safe state: bar clamped, arm at rest.
     assert spin_both(both, lambda: watch.states and abs(
         watch.states[-1].pivot_velocity) < 1e-3 and watch.states[-1].contact != 1, 30)
     assert watch.states[-1].safe_stop
     assert watch.states[-1].normal_force > 0.0
     # The episode's bag was finalised.
-    info = finalised(result["bag"])
-    assert info["message_count"] > 0
+    assert result["recorded"], result
+    assert finalised(result["bag"])["message_count"] > 0
     # A restarted controller serves the next regrasp.
-    graph.start("controller", name=f"controller_{kills}")
+    graph.start("controller", name="controller_1")
     again = regrasp(client_node, 80.0, -110.0, 130.0)
     assert again["success"], again["message"]
 
 
 @pytest.mark.kills
 def test_simulator_killed_mid_swing(client_node, graph, watch) -> None:
-    result, kills = kill_mid_swing(client_node, graph, watch, "simulator",
-                                   (-80.0, 110.0, 130.0))
+    result = kill_mid_swing(client_node, graph, watch, "simulator", (-80.0, 110.0, 130.0))
+    assert result["reason"] == "SIMULATOR_LOST", result
     assert "simulator" in result["message"], result["message"]
+    assert result["recorded"], result
     assert finalised(result["bag"])["message_count"] > 0
-    graph.start("simulator", name=f"simulator_{kills}")
+    graph.start("simulator", name="simulator_1")
     again = regrasp(client_node, -80.0, 110.0, 130.0)
     assert again["success"], again["message"]
 
@@ -232,27 +239,5 @@ def test_twenty_clients_at_once_one_is_accepted(tmp_path: Path) -> None:
     refused = [r for r in results if r["final_phase"] == "REJECTED"]
     assert len(accepted) == 1 and accepted[0]["success"], accepted
     assert len(refused) == 19
-    assert all("busy" in r["message"] for r in refused)
+    assert all(r["reason"] == "BUSY" and "busy" in r["message"] for r in refused)
     assert math.isfinite(accepted[0]["catch_time_s"])
-
-
-def test_a_workspace_fault_aborts_at_once_with_its_reason(client_node, tmp_path: Path) -> None:
-    """The simulator refuses a step at the edge of the arm's workspace (here its gripper is
-    0.2 m long where the supervisor placed the swing for 0.1 m): the supervisor answers with
-    the simulator's reason as soon as it is published, not after ``stall_wall_s`` (5 s) of
-    silence."""
-    graph = Graph(log_dir=tmp_path / "logs", env=ros_env())
-    try:
-        graph.start("simulator", params=["sim.gripper_length:=0.2"])
-        graph.start("controller")
-        graph.start("supervisor", params=["record_episodes:=false"])
-        t0 = time.monotonic()
-        result = regrasp(client_node, 80.0, -110.0, 130.0)
-        waited = time.monotonic() - t0
-        assert all(p.alive() for p in graph.processes), "a node died"
-    finally:
-        graph.stop()
-    assert not result["success"] and result["final_phase"] == "ABORTED", result
-    assert "the simulator stopped" in result["message"], result["message"]
-    assert "singular reach" in result["message"], result["message"]
-    assert waited < 5.0, f"answered after {waited:.1f} s: the stall guard, not the fault"

@@ -18,7 +18,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from swingup_controller.config import ControllerConfig
-from swingup_controller.request import RegraspPlan, RequestError, plan
+from swingup_controller.outcome import Reason
+from swingup_controller.request import (
+    MAX_GAIN,
+    MAX_TIMEOUT_S,
+    MAX_TOLERANCE,
+    RegraspPlan,
+    RequestError,
+    plan,
+)
 from swingup_core.bar import BarParams
 from swingup_core.params import ConfigError, build
 from swingup_sim.simulator import SimConfig
@@ -34,6 +42,40 @@ WILD = st.one_of(
 )
 
 
+#: The codes a refused pitch may carry: an analytic check, or the model rollout.
+PITCH_CODES = {Reason.PITCH_REFUSED, Reason.ROLLOUT_FAILS}
+
+
+def _bad_angle(value: float) -> bool:
+    return not math.isfinite(value) or abs(value) > math.pi + 1e-9
+
+
+def _bad_optional(value: float, upper: float) -> bool:
+    """srv/Regrasp: 0 or NaN is the default; else finite, > 0 and at most ``upper``."""
+    return not (math.isnan(value) or value == 0.0) and not 0.0 < value <= upper
+
+
+def expected_codes(theta_o: float, theta_d: float, pitch: float, gain: float = 0.0,
+                   impact: float = 0.0, tolerance: float = 0.0, timeout: float = 0.0
+                   ) -> set[Reason]:
+    """The refusal codes a request may get, written out from srv/Regrasp's rules."""
+    if _bad_angle(theta_o) or _bad_angle(theta_d) or (
+            not math.isnan(pitch) and _bad_angle(pitch)) or any(
+            _bad_optional(v, upper) for v, upper in (
+                (gain, MAX_GAIN), (impact, CFG.accel_limit), (tolerance, MAX_TOLERANCE),
+                (timeout, MAX_TIMEOUT_S))):
+        return {Reason.BAD_REQUEST}
+    if math.isclose(math.remainder(theta_d - theta_o, 2 * math.pi), 0.0, abs_tol=1e-9):
+        return {Reason.NOTHING_TO_REGRASP}
+    return {Reason.NO_PITCH} if math.isnan(pitch) else PITCH_CODES
+
+
+def assert_refused_as_expected(exc: RequestError, expected: set[Reason]) -> None:
+    assert str(exc), "a refusal must say why"
+    assert exc.reason != Reason.INTERNAL_ERROR and exc.reason.is_refusal, exc.reason
+    assert exc.reason in expected, (exc.reason, str(exc))
+
+
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(theta_o=WILD, theta_d=WILD, gain=WILD, impact=WILD, tolerance=WILD, timeout=WILD)
 def test_requests_are_planned_or_refused_with_a_reason(theta_o, theta_d, gain, impact,
@@ -42,8 +84,11 @@ def test_requests_are_planned_or_refused_with_a_reason(theta_o, theta_d, gain, i
     try:
         result = plan(theta_o, theta_d, 0.0, gain, impact, tolerance, timeout, BAR, CFG)
     except RequestError as exc:
-        assert str(exc), "a refusal must say why"
+        assert_refused_as_expected(exc, expected_codes(theta_o, theta_d, 0.0, gain, impact,
+                                                       tolerance, timeout))
         return
+    assert expected_codes(theta_o, theta_d, 0.0, gain, impact, tolerance,
+                          timeout) == PITCH_CODES, "a bad request was planned"
     assert isinstance(result, RegraspPlan)
     for value in (result.theta_initial, result.theta_goal, result.gain, result.timeout):
         assert math.isfinite(value)
@@ -52,11 +97,13 @@ def test_requests_are_planned_or_refused_with_a_reason(theta_o, theta_d, gain, i
 @settings(max_examples=200, deadline=None)
 @given(pitch=WILD)
 def test_any_pitch_is_checked_or_refused(pitch) -> None:
+    theta_o, theta_d = math.radians(80.0), math.radians(-110.0)
     try:
-        plan(math.radians(80.0), math.radians(-110.0), pitch, 0.0, 0.0, 0.0, 0.0, BAR,
-             CFG.__class__(pitch_rollouts=1))
+        plan(theta_o, theta_d, pitch, 0.0, 0.0, 0.0, 0.0, BAR, CFG.__class__(pitch_rollouts=1))
     except RequestError as exc:
-        assert str(exc)
+        assert_refused_as_expected(exc, expected_codes(theta_o, theta_d, pitch))
+        return
+    assert not _bad_angle(pitch) or math.isnan(pitch), "a bad pitch was accepted"
 
 
 VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**9, 10**9),
@@ -122,8 +169,12 @@ def test_the_live_graph_survives_a_stream_of_bad_requests(client_node, tmp_path)
         for theta_from, theta_to, pitch in bad:
             result = regrasp(client_node, theta_from, theta_to, pitch)
             assert not result["success"] and result["message"], result
+            assert result["outcome"] == "REFUSED", result
+            expected = expected_codes(*(math.radians(v) for v in (
+                theta_from, theta_to, math.nan if pitch is None else pitch)))
+            assert result["reason"] in {r.name for r in expected}, result
         timeouts = regrasp(client_node, 80.0, -110.0, 130.0, timeout=-1.0)
-        assert not timeouts["success"] and "timeout" in timeouts["message"]
+        assert timeouts["reason"] == "BAD_REQUEST" and "timeout" in timeouts["message"]
         assert all(p.alive() for p in graph.processes), "a node died"
         good = regrasp(client_node, 80.0, -110.0, 130.0)
         assert good["success"], good["message"]

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import rclpy
 from conftest import ROOT, private_domain, ros_env
-from graph_helpers import regrasp, start_graph
+from graph_helpers import regrasp, set_parameter, start_graph
 
 from swingup_interfaces.msg import GripperCommand
 
@@ -44,23 +44,47 @@ def test_paper_case_two_swing_down_with_friction(client_node, friction_graph) ->
     assert_regrasped(result, 110.0)
 
 
-@pytest.mark.parametrize("theta_from, theta_to, pitch, expect", [
-    (math.nan, -110.0, 130.0, "theta_initial must be a finite angle"),
-    (80.0, 400.0, 130.0, "outside [-180, 180] deg"),
-    (80.0, -110.0, 1000.0, "pitch"),
-    (80.0, -110.0, -50.0, "cannot regrasp"),  # phi_o = 30 deg, phi_d = -160: no swing-up
+@pytest.mark.parametrize("theta_from, theta_to, pitch, expect, code", [
+    (math.nan, -110.0, 130.0, "theta_initial must be a finite angle", "BAD_REQUEST"),
+    (80.0, 400.0, 130.0, "outside [-180, 180] deg", "BAD_REQUEST"),
+    (80.0, -110.0, 1000.0, "pitch", "BAD_REQUEST"),
+    # phi_o = 30 deg, phi_d = -160: no swing-up
+    (80.0, -110.0, -50.0, "cannot regrasp", "PITCH_REFUSED"),
+    (80.0, 80.0, None, "nothing to regrasp", "NOTHING_TO_REGRASP"),
 ])
 def test_bad_requests_are_refused_with_a_reason(client_node, friction_graph, theta_from,
-                                                theta_to, pitch, expect) -> None:
+                                                theta_to, pitch, expect, code) -> None:
     result = regrasp(client_node, theta_from, theta_to, pitch)
     assert not result["success"]
     assert expect in result["message"], result["message"]
     assert result["final_phase"] == "REJECTED"
+    assert result["outcome"] == "REFUSED" and result["reason"] == code, result
 
 
 def test_negative_timeout_is_refused(client_node, friction_graph) -> None:
     result = regrasp(client_node, 80.0, -110.0, 130.0, timeout=-1.0)
     assert not result["success"] and "timeout" in result["message"]
+    assert result["reason"] == "BAD_REQUEST"
+
+
+def test_a_param_set_on_the_controller_changes_the_next_regrasp(client_node,
+                                                                friction_graph) -> None:
+    """Issue 15 item 3: ``ros2 param set /controller controller.gain 60.0`` takes effect
+    on the next supervised regrasp (the supervisor plans with, and sends, the controller's
+    live value), and a bad value is refused by the node that owns it."""
+    at_80 = regrasp(client_node, 80.0, -110.0, 130.0)
+    assert at_80["success"], at_80
+    assert not set_parameter(client_node, "/controller", "controller.gain", -5.0)[0]
+    assert not set_parameter(client_node, "/supervisor", "controller.gain", 60.0)[0]
+    ok, why = set_parameter(client_node, "/controller", "controller.gain", 60.0)
+    assert ok, why
+    try:
+        at_60 = regrasp(client_node, 80.0, -110.0, 130.0)
+    finally:
+        set_parameter(client_node, "/controller", "controller.gain", 80.0)
+    assert at_60["success"], at_60
+    assert at_60["catch_time_s"] != at_80["catch_time_s"]
+    assert at_60["energy_error_final_J"] != at_80["energy_error_final_J"]
 
 
 def test_second_request_while_busy_is_refused_and_graph_keeps_serving(
@@ -82,6 +106,7 @@ def test_second_request_while_busy_is_refused_and_graph_keeps_serving(
     # ... then a second request must be refused at once.
     refused = regrasp(client_node, -80.0, 110.0, 130.0)
     assert not refused["success"] and "busy" in refused["message"], refused
+    assert refused["reason"] == "BUSY"
     out, _ = first.communicate(timeout=120)
     assert refused["final_phase"] == "REJECTED"
     assert first.returncode == 0, out
