@@ -132,14 +132,20 @@ BAD_FILES = {
     "out of range": "/**:\n  ros__parameters:\n    bar:\n      mass: -1.0\n",
     "zero step": "/**:\n  ros__parameters:\n    sim:\n      physics_dt: 0.0\n",
     "bad choice": "/**:\n  ros__parameters:\n    controller:\n      law: bare\n",
+    "bad guard": "/**:\n  ros__parameters:\n    stall_wall_s: -1.0\n",
 }
+#: Which node reads which group: the supervisor reads none of the bar, sim or controller
+#: groups (it asks the controller and the simulator for their live values).
+READS = {"simulator": {"wrong type", "out of range", "zero step"},
+         "controller": {"wrong type", "out of range", "bad choice"},
+         "supervisor": {"bad guard"}}
 
 
 @pytest.mark.ros
 @pytest.mark.parametrize("node", NODES_AND_FILES)
 @pytest.mark.parametrize("case", list(BAD_FILES))
 def test_bad_parameter_files_stop_a_node_with_one_line(node, case, tmp_path: Path) -> None:
-    if (case, node) in (("zero step", "controller"), ("bad choice", "simulator")):
+    if BAD_FILES[case] is not None and case not in READS[node] and case != "not yaml":
         pytest.skip(f"{node} does not read that group")
     path = tmp_path / "bad.yaml"
     if BAD_FILES[case] is not None:

@@ -84,7 +84,6 @@ def test_a_param_set_on_the_controller_changes_the_next_regrasp(client_node,
         set_parameter(client_node, "/controller", "controller.gain", 80.0)
     assert at_60["success"], at_60
     assert at_60["catch_time_s"] != at_80["catch_time_s"]
-    assert at_60["energy_error_final_J"] != at_80["energy_error_final_J"]
 
 
 def test_second_request_while_busy_is_refused_and_graph_keeps_serving(

@@ -58,6 +58,7 @@ from swingup_interfaces.msg import ControllerPhase, GripperCommand, RegraspOutco
 from swingup_interfaces.srv import Regrasp, ResetSim
 from swingup_sim.simulator import SimConfig
 from swingup_supervisor import service_call
+from swingup_supervisor.episode_bags import EpisodeBags
 from swingup_supervisor.service_call import CallError
 
 #: Requests a service may hold before it drops any (many clients at the same moment).
@@ -244,6 +245,8 @@ class Supervisor(Node):
         self._next_bag = self.cfg.first_bag_path
         self._bags = None
         self._wire()
+        if self.cfg.record_episodes:
+            self._recorder()  # made before spinning; later only if switched on
         self.get_logger().info("supervisor ready: /swingup/regrasp (service and action)")
 
     def _wire(self) -> None:
@@ -272,12 +275,9 @@ class Supervisor(Node):
             cancel_callback=lambda _h: CancelResponse.ACCEPT,
             goal_service_qos_profile=crowd, callback_group=requests)
 
-    @property
-    def bags(self):
-        """The recorder's client, made on first use (only when recording)."""
+    def _recorder(self):
+        """The recorder's client (episode_bags), made on first use: only when recording."""
         if self._bags is None:
-            from swingup_supervisor.episode_bags import EpisodeBags
-
             self._bags = EpisodeBags(self)
         return self._bags
 
@@ -306,7 +306,7 @@ class Supervisor(Node):
         # Busy goals are accepted and then answered with the BUSY code and the reason, so
         # an action client learns *why*, as a service caller does.
         record = self._regrasp(handle.request, ActionCaller(handle))
-        if record.verdict.reason == Reason.CANCELED:
+        if record.verdict.reason == Reason.CANCELED and handle.is_cancel_requested:
             handle.canceled()
         elif record.verdict.outcome == Outcome.SUCCESS:
             handle.succeed()
@@ -411,7 +411,7 @@ class Supervisor(Node):
             return "", ""
         path = self._bag_path(regrasp)
         try:
-            return self.bags.start(str(path), start_ns), ""
+            return self._recorder().start(str(path), start_ns), ""
         except Exception as exc:  # episode_bags raises with a one-line reason
             self.get_logger().warn(f"not recording regrasp {self._regrasps}: {exc}")
             return "", str(exc)
@@ -420,9 +420,9 @@ class Supervisor(Node):
         """(path of the complete bag or "", why it is not complete or "")."""
         if not bag:
             return "", ""
-        lost = self.bags.lost()
-        result = self.bags.stop()
-        lost = lost or self.bags.lost()
+        lost = self._recorder().lost()
+        result = self._recorder().stop()
+        lost = lost or self._recorder().lost()
         if lost or not result.complete:
             return "", lost or result.text or "the bag is incomplete"
         return result.path, ""
@@ -559,7 +559,10 @@ def _spin(node: Supervisor) -> None:
         executor.spin()
     finally:
         if node._bags is not None:
-            node._bags.stop()  # finalise an episode bag left open by Ctrl-C
+            try:
+                node._bags.stop()  # finalise an episode bag left open by Ctrl-C
+            except Exception as exc:  # the context may be gone; the recorder finalises too
+                print(f"supervisor: the episode bag was not stopped: {exc}", file=sys.stderr)
         executor.shutdown()
 
 
