@@ -40,7 +40,7 @@ from typing import Any
 from rcl_interfaces.srv import GetParameters
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -552,11 +552,22 @@ def main(args: list[str] | None = None) -> int:
 
 
 def _spin(node: Supervisor) -> None:
-    """Several threads: a regrasp blocks one while refusals and its futures go on."""
+    """Several threads: a regrasp blocks one while refusals and its futures go on.
+
+    ``MultiThreadedExecutor.spin`` re-raises, on its own thread, the first exception of any
+    callback (rclpy collects each task's result there), which stops the node that serves
+    every client: the answers of all waiting requests are then lost. So an exception of one
+    callback is logged and the spin goes on."""
     executor = MultiThreadedExecutor(num_threads=6)
     executor.add_node(node)
     try:
-        executor.spin()
+        while node.context.ok():
+            try:
+                executor.spin_once(timeout_sec=0.5)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception as exc:
+                node.get_logger().error(f"a callback failed: {exc!r}")
     finally:
         if node._bags is not None:
             try:
