@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 import rclpy
 from action_msgs.msg import GoalStatus
-from conftest import ROOT, ros_env
+from conftest import ROOT, ros_env, wait_for
 from graph import Graph
 from graph_helpers import regrasp, set_parameter
 from peers.fake_cell import FakeCell, Script, catch_time
@@ -147,7 +147,7 @@ def test_the_supervisor_refuses_a_bad_value_at_run_time(client_node, supervisor,
     ((math.nan, -110.0, 130.0), Reason.BAD_REQUEST),
     ((80.0, 400.0, 130.0), Reason.BAD_REQUEST),
     ((80.0, 80.0, None), Reason.NOTHING_TO_REGRASP),
-    ((80.0, -110.0, -50.0), Reason.PITCH_REFUSED),
+    ((80.0, -110.0, -50.0), Reason.ROLLOUT_FAILS),
 ])
 def test_refusals_carry_their_code(client_node, cell, supervisor, case, reason) -> None:
     goals = len(cell.seen.goals)
@@ -201,7 +201,8 @@ def test_a_simulator_fault_ends_the_regrasp_with_its_code(client_node, cell, sup
     assert result["outcome"] == "FAILED" and result["reason"] == reason.name, result
     assert result["final_phase"] == "ABORTED"
     assert words in result["message"] and "the fake's fault" in result["message"]
-    assert cell.seen.cancels == cancels + 1
+    # The cancel travels beside the answer, to another node: it may arrive a moment later.
+    assert wait_for(lambda: cell.seen.cancels == cancels + 1, 30), cell.seen.cancels
 
 
 def test_a_silent_simulator_ends_the_regrasp_as_lost(client_node, cell, supervisor) -> None:

@@ -33,6 +33,7 @@ import math
 import sys
 import threading
 import time
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -64,6 +65,9 @@ from swingup_supervisor.service_call import CallError
 #: Requests a service may hold before it drops any (many clients at the same moment).
 REQUEST_QUEUE = 1000
 CONTROLLER, SIMULATOR = "/controller", "/simulator"
+SERVICE = "/swingup/regrasp"
+#: The DDS topics of SERVICE's requests and replies (rmw_fastrtps' naming).
+REQUEST_TOPIC, REPLY_TOPIC = "rq/swingup/regraspRequest", "rr/swingup/regraspReply"
 EXECUTE_ACTION = "/swingup/controller/execute"
 STATUS_TOPIC = "/swingup/sim/status"
 RESET_SERVICE = "/swingup/sim/reset"
@@ -267,8 +271,10 @@ class Supervisor(Node):
         # A deep request queue: the default (keep-last 10) silently drops requests beyond
         # the tenth when many clients ask at once, and those clients never get an answer.
         crowd = QoSProfile(depth=REQUEST_QUEUE, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_service(Regrasp, "/swingup/regrasp", self._on_service,
-                            qos_profile=crowd, callback_group=requests)
+        service = self.create_service(Regrasp, SERVICE, self._on_service, qos_profile=crowd,
+                                      callback_group=requests)
+        send = service.send_response
+        service.send_response = lambda response, header: self._reply(send, response, header)
         self.action = ActionServer(
             self, RegraspAction, "/swingup/regrasp", self._on_action,
             goal_callback=lambda _g: GoalResponse.ACCEPT,
@@ -297,6 +303,28 @@ class Supervisor(Node):
             if self._status is not None:
                 episode.on_status(self._status)
         return episode
+
+    def _reply(self, send: Any, response: Regrasp.Response, header: Any) -> None:
+        """Send a response once every client that asked can hear it.
+
+        Fast DDS drops a response, without a word to either side, when the server has not
+        yet matched the asking client's reply reader within 100 ms (rmw_fastrtps'
+        "client will not receive response"): a client's ``wait_for_service`` sees only the
+        request path. A crowd of new clients, or one new client on a loaded machine, then
+        waits forever for a refusal sent in the first milliseconds. Each client has one
+        request writer and one reply reader, so the response waits (at most
+        ``service_wait_wall_s``) until this node knows as many reply readers as request
+        writers. rclpy does not give the request's reply-reader GUID, or this would wait
+        for that reader only."""
+        deadline = time.monotonic() + self.cfg.service_wait_wall_s
+        while not self._reply_paths_complete() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        send(response, header)
+
+    def _reply_paths_complete(self) -> bool:
+        writers = self.get_publishers_info_by_topic(REQUEST_TOPIC, no_mangle=True)
+        readers = self.get_subscriptions_info_by_topic(REPLY_TOPIC, no_mangle=True)
+        return len(readers) >= len(writers)
 
     # ---- requests ------------------------------------------------------------------
     def _on_service(self, request: Regrasp.Request, response: Regrasp.Response):
@@ -332,7 +360,9 @@ class Supervisor(Node):
                 return refused(exc.reason, str(exc))
             return self._run(regrasp, caller)
         except Exception as exc:  # a bug must not kill the node that serves everyone
-            self.get_logger().error(f"regrasp failed unexpectedly: {exc!r}")
+            where = traceback.extract_tb(exc.__traceback__)[-1]
+            self.get_logger().error(f"regrasp failed unexpectedly: {exc!r} at "
+                                    f"{where.filename}:{where.lineno}")
             return Record(Verdict.failed(Reason.INTERNAL_ERROR, f"internal error: {exc!r}"),
                           final_phase="ABORTED")
         finally:
@@ -341,8 +371,9 @@ class Supervisor(Node):
 
     def _live_config(self) -> LiveConfig:
         """The controller's bar and tuning and the simulator's arm, as they are now."""
-        ctrl = self._parameters(CONTROLLER, {"bar.": BarParams, "controller.": ControllerConfig})
-        sim = self._parameters(SIMULATOR, {"sim.": SimConfig})
+        ctrl = self._read_parameters(CONTROLLER, {"bar.": BarParams,
+                                                  "controller.": ControllerConfig})
+        sim = self._read_parameters(SIMULATOR, {"sim.": SimConfig})
         try:
             return LiveConfig(build(BarParams, ctrl, "bar."),
                               build(ControllerConfig, ctrl, "controller."),
@@ -351,7 +382,7 @@ class Supervisor(Node):
             raise RequestError(f"the nodes' parameters do not fit: {exc}",
                                Reason.UNAVAILABLE) from None
 
-    def _parameters(self, node: str, groups: dict[str, type]) -> dict[str, Any]:
+    def _read_parameters(self, node: str, groups: dict[str, type]) -> dict[str, Any]:
         """``{name: value}`` of every field of ``groups`` on ``node`` (GetParameters)."""
         names = [prefix + f for prefix, cls in groups.items()
                  for f in cls.__dataclass_fields__]
