@@ -249,8 +249,6 @@ class Supervisor(Node):
         self._next_bag = self.cfg.first_bag_path
         self._bags = None
         self._wire()
-        if self.cfg.record_episodes:
-            self._recorder()  # made before spinning; later only if switched on
         self.get_logger().info("supervisor ready: /swingup/regrasp (service and action)")
 
     def _wire(self) -> None:
@@ -282,7 +280,8 @@ class Supervisor(Node):
             goal_service_qos_profile=crowd, callback_group=requests)
 
     def _recorder(self):
-        """The recorder's client (episode_bags), made on first use: only when recording."""
+        """The recorder's client (episode_bags), made on the first recorded regrasp (a
+        failure there is that regrasp's "not recorded" reason, not the node's end)."""
         if self._bags is None:
             self._bags = EpisodeBags(self)
         return self._bags
