@@ -42,8 +42,13 @@ WILD = st.one_of(
 )
 
 
-#: The codes a refused pitch may carry: an analytic check, or the model rollout.
-PITCH_CODES = {Reason.PITCH_REFUSED, Reason.ROLLOUT_FAILS}
+#: The codes a refused pitch may carry: the check that failed (eqs. 23-26 and the added
+#: ones, the reach, the rollout) or, where pitch.py does not name it, the stage.
+PITCH_CODES = {Reason.ENERGY_GAP, Reason.GOAL_NEAR_UPRIGHT, Reason.SAME_SIDE,
+               Reason.NO_BREAKAWAY, Reason.WOULD_STICK, Reason.TRAVEL, Reason.ROLLOUT_FAILS,
+               Reason.PITCH_REFUSED}
+#: ... and an automatic choice that finds none.
+NO_PITCH_CODES = {Reason.NO_PITCH, Reason.TRAVEL}
 
 
 def _bad_angle(value: float) -> bool:
@@ -67,7 +72,7 @@ def expected_codes(theta_o: float, theta_d: float, pitch: float, gain: float = 0
         return {Reason.BAD_REQUEST}
     if math.isclose(math.remainder(theta_d - theta_o, 2 * math.pi), 0.0, abs_tol=1e-9):
         return {Reason.NOTHING_TO_REGRASP}
-    return {Reason.NO_PITCH} if math.isnan(pitch) else PITCH_CODES
+    return NO_PITCH_CODES if math.isnan(pitch) else PITCH_CODES
 
 
 def assert_refused_as_expected(exc: RequestError, expected: set[Reason]) -> None:

@@ -143,16 +143,19 @@ def test_the_supervisor_refuses_a_bad_value_at_run_time(client_node, supervisor,
     assert not ok and why, (name, why)
 
 
-@pytest.mark.parametrize("case, reason", [
-    ((math.nan, -110.0, 130.0), Reason.BAD_REQUEST),
-    ((80.0, 400.0, 130.0), Reason.BAD_REQUEST),
-    ((80.0, 80.0, None), Reason.NOTHING_TO_REGRASP),
-    ((80.0, -110.0, -50.0), Reason.ROLLOUT_FAILS),
+@pytest.mark.parametrize("case, reasons", [
+    ((math.nan, -110.0, 130.0), {Reason.BAD_REQUEST}),
+    ((80.0, 400.0, 130.0), {Reason.BAD_REQUEST}),
+    ((80.0, 80.0, None), {Reason.NOTHING_TO_REGRASP}),
+    # The swing's excursion does not fit the arm: TRAVEL once pitch.py names its check,
+    # the rollout stage before.
+    ((80.0, -110.0, -50.0), {Reason.TRAVEL, Reason.ROLLOUT_FAILS}),
 ])
-def test_refusals_carry_their_code(client_node, cell, supervisor, case, reason) -> None:
+def test_refusals_carry_their_code(client_node, cell, supervisor, case, reasons) -> None:
     goals = len(cell.seen.goals)
     result = regrasp(client_node, *case)
-    assert result["outcome"] == "REFUSED" and result["reason"] == reason.name, result
+    assert result["outcome"] == "REFUSED", result
+    assert result["reason"] in {r.name for r in reasons}, result
     assert result["final_phase"] == "REJECTED" and result["message"]
     assert len(cell.seen.goals) == goals  # nothing was sent to the controller
 

@@ -142,26 +142,27 @@ def _tuned(cfg: ControllerConfig, gain: float, impact: float, tolerance: float,
 def _pitch(theta_o: float, theta_d: float, pitch: float, bar: BarParams,
            cfg: ControllerConfig, reach: tuple[float, float] | None) -> tuple[float, str]:
     if math.isnan(pitch):
-        psi, reason = select_pitch(theta_o, theta_d, bar, cfg, reach=reach)
+        choice = select_pitch(theta_o, theta_d, bar, cfg, reach=reach)
+        psi, reason = choice[0], choice[1]
         if psi is None:
             raise RequestError(f"no usable pitch for {_deg(theta_o)} -> {_deg(theta_d)}: "
-                               f"{reason}", Reason.NO_PITCH)
+                               f"{reason}", _code(choice, Reason.NO_PITCH))
         return psi, f"chosen automatically: {reason}"
     psi = pitch
-    ok, reason = check_pitch(theta_o, theta_d, psi, bar, cfg, reach=reach)
+    check = check_pitch(theta_o, theta_d, psi, bar, cfg, reach=reach)
+    ok, reason = check[0], check[1]
     if not ok:
+        fallback = Reason.PITCH_REFUSED if not assess(theta_o, theta_d, psi, bar, cfg).ok \
+            else Reason.ROLLOUT_FAILS
         raise RequestError(f"pitch {_deg(psi)} cannot regrasp {_deg(theta_o)} -> "
-                           f"{_deg(theta_d)}: {reason}", _pitch_code(theta_o, theta_d, psi,
-                                                                     bar, cfg))
+                           f"{_deg(theta_d)}: {reason}", _code(check, fallback))
     return psi, reason
 
 
-def _pitch_code(theta_o: float, theta_d: float, psi: float, bar: BarParams,
-                cfg: ControllerConfig) -> Reason:
-    """The code of a refused requested pitch: an analytic check (eqs. 23-26 and the added
-    ones) or the model rollout. pitch.py gives its verdicts as sentences only, so the
-    finer codes (ENERGY_GAP ... WOULD_STICK) wait for it to name the failed check; the
-    split here is structural (which stage failed), never read from the words."""
-    if not assess(theta_o, theta_d, psi, bar, cfg).ok:
-        return Reason.PITCH_REFUSED
-    return Reason.ROLLOUT_FAILS
+def _code(verdict: tuple, fallback: Reason) -> Reason:
+    """The refusal code pitch.py gives with its verdict (its ``reason`` field, where it
+    names the failed check: ENERGY_GAP ... TRAVEL), else ``fallback``: which stage failed
+    (an analytic check, eqs. 23-26 and the added ones, or the model rollout), decided from
+    the structure, never read from the words."""
+    code = getattr(verdict, "reason", None)
+    return Reason(code) if code is not None and code != Reason.NONE else fallback
