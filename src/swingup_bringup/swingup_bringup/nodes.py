@@ -42,8 +42,7 @@ NODES: dict[str, NodeSpec] = {
                           ("bar.yaml", "sim.yaml", "imperfections.yaml")),
     "controller": NodeSpec("swingup_controller", "controller", ("bar.yaml", "controller.yaml")),
     "bag_recorder": NodeSpec("mcap_recorder", "bag_recorder", ("recorder.yaml",)),
-    "supervisor": NodeSpec("swingup_supervisor", "supervisor",
-                           ("bar.yaml", "sim.yaml", "controller.yaml", "supervisor.yaml")),
+    "supervisor": NodeSpec("swingup_supervisor", "supervisor", ("supervisor.yaml",)),
 }
 
 #: profile -> node -> parameter overrides, applied after the files.
