@@ -21,7 +21,7 @@ from swingup_controller.grip import swing_force
 from swingup_controller.impact import goal_direction, impact_acceleration, paper_direction
 from swingup_controller.rollout import ModelPlant, run
 from swingup_core import arm as arm_model
-from swingup_core.bar import BarParams, energy, goal_energy, wrap_angle
+from swingup_core.bar import BarParams, energy, goal_energy, wrap
 from swingup_sim.simulator import SimConfig, Simulator
 
 BAR = BarParams()
@@ -88,7 +88,7 @@ def test_friction_off_model_plant_done(case):
     plant.reset(theta_o, PSI, theta_d)
     result = run(RegraspController(BAR, PAPER), plant, RegraspGoal(1, theta_d, PSI), 4.0)
     assert result.phase == Phase.DONE
-    assert abs(wrap_angle(result.theta_final - theta_d)) <= D(0.5)
+    assert abs(wrap(result.theta_final - theta_d)) <= D(0.5)
 
 
 @pytest.mark.parametrize("case", [CASE_1, CASE_2], ids=["case1", "case2"])
@@ -97,7 +97,7 @@ def test_friction_on_both_cases_succeed(case):
     result, sim, _ = _run(case, True, CFG)
     _report(f"friction on, {'case 1' if case is CASE_1 else 'case 2'}", result, sim)
     assert result.phase == Phase.DONE, result.reason
-    assert abs(wrap_angle(sim.state.theta - case[1])) <= D(0.5)
+    assert abs(wrap(sim.state.theta - case[1])) <= D(0.5)
     assert abs(sim.state.theta_dot) <= 0.05
     assert sim.state.linear_slip_count == 0
     assert abs(result.catch_time - PAPER_CATCH_S) <= 0.1 * PAPER_CATCH_S or case is CASE_2
@@ -112,7 +112,7 @@ def test_bare_law_stalls_with_friction(case):
     theta_o, theta_d, _ = case
     plant = ModelPlant(BAR, friction=True)
     plant.reset(theta_o, PSI, theta_d)
-    e_d = goal_energy(BAR, wrap_angle(theta_d + PSI))
+    e_d = goal_energy(BAR, wrap(theta_d + PSI))
     deficits = []
 
     def watch(state, cmd):
@@ -134,7 +134,7 @@ def test_lyapunov_never_rises_during_swing(case):
     and second-order terms; the tolerance is 1e-5 of V at the start of the swing.
     """
     theta_d = case[1]
-    e_d = goal_energy(BAR, wrap_angle(theta_d + PSI))
+    e_d = goal_energy(BAR, wrap(theta_d + PSI))
     values = []
 
     def watch(state, cmd):
@@ -155,7 +155,7 @@ def test_impact_moves_the_bar_toward_the_goal(case):
     """In the simulator, the kick of eq. (20) with our g adds phi_dot in the goal direction;
     in case 1 the paper's printed sign leaves the bar stuck in the jaws."""
     theta_o, theta_d, end = case
-    phi_o, phi_d = wrap_angle(theta_o + PSI), wrap_angle(theta_d + PSI)
+    phi_o, phi_d = wrap(theta_o + PSI), wrap(theta_d + PSI)
 
     def kick(a: float) -> float:
         sim = _sim(True, end)

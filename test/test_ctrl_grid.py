@@ -14,7 +14,7 @@ from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.pitch import select_pitch
 from swingup_controller.rollout import run
-from swingup_core.bar import BarParams, wrap_angle
+from swingup_core.bar import BarParams, wrap
 from swingup_sim.simulator import SimConfig, Simulator, WorkspaceError
 
 BAR = BarParams()
@@ -40,7 +40,7 @@ def _regrasp(sim: Simulator, theta_o: float, theta_d: float, psi: float) -> str:
     except WorkspaceError as exc:
         return f"workspace: {exc}"
     s = sim.state
-    error = abs(wrap_angle(s.theta - theta_d))
+    error = abs(wrap(s.theta - theta_d))
     if result.phase != Phase.DONE:
         return f"{result.phase.name}: {result.reason}"
     if error > D(0.5) or abs(s.theta_dot) > 0.05 or s.linear_slip_count:
@@ -65,7 +65,7 @@ def test_grid_with_automatic_pitch():
         if problem:
             failures.append(f"{a} -> {b} deg at psi {math.degrees(psi):.1f}: {problem}")
         else:
-            errors.append(abs(math.degrees(wrap_angle(sim.state.theta - D(b)))))
+            errors.append(abs(math.degrees(wrap(sim.state.theta - D(b)))))
     print(f"\ngrid: {len(pairs)} pairs, {accepted} accepted, {rejected} rejected with a reason, "
           f"{accepted - len(failures)} succeeded; worst final error {max(errors):.3f} deg")
     assert not failures, "\n".join(failures)

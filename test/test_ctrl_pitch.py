@@ -9,7 +9,7 @@ import pytest
 
 from swingup_controller.config import ControllerConfig
 from swingup_controller.pitch import assess, candidates, check_pitch, select_pitch
-from swingup_core.bar import BarParams, wrap_angle
+from swingup_core.bar import BarParams, wrap
 
 BAR = BarParams()
 CFG = ControllerConfig()
@@ -97,7 +97,7 @@ def test_selected_pitch_satisfies_every_check(theta_o, theta_d):
 def test_selection_is_invariant_to_wrapping():
     a = select_pitch(D(80), D(-110), BAR, CFG)[0]
     b = select_pitch(D(80) + 2 * math.pi, D(-110) - 2 * math.pi, BAR, CFG)[0]
-    assert a is not None and wrap_angle(a - b) == pytest.approx(0.0, abs=1e-9)
+    assert a is not None and wrap(a - b) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_no_pitch_has_a_reason():

@@ -19,7 +19,8 @@ from swingup_controller.impact import (
     impact_acceleration,
     paper_direction,
 )
-from swingup_core.bar import BarParams, drive_torque, energy, energy_rate, goal_energy, wrap_angle
+from swingup_core.bar import BarParams, drive_torque, energy, energy_rate, goal_energy, wrap
+from swingup_core.friction import kinetic_torque
 from swingup_core.params import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,11 +35,11 @@ rates = st.floats(-30.0, 30.0, allow_nan=False)
 
 def test_paper_cases_direction():
     """Case 1 (phi_o -150 -> 20 deg) turns negative: our g is -1 where the paper prints +1."""
-    phi_o, phi_d = wrap_angle(D(80 + 130)), wrap_angle(D(-110 + 130))
+    phi_o, phi_d = wrap(D(80 + 130)), wrap(D(-110 + 130))
     assert goal_direction(phi_o, phi_d) == -1.0
     assert direction(phi_o, phi_d) == -1.0
     assert paper_direction(phi_o) == 1.0
-    phi_o, phi_d = wrap_angle(D(-80 + 130)), wrap_angle(D(110 + 130))  # case 2: 50 -> -120
+    phi_o, phi_d = wrap(D(-80 + 130)), wrap(D(110 + 130))  # case 2: 50 -> -120
     assert goal_direction(phi_o, phi_d) == 1.0
     assert direction(phi_o, phi_d) == paper_direction(phi_o) == -1.0
 
@@ -48,7 +49,7 @@ def test_direction_equals_paper_when_goal_is_positive(phi_o_deg):
     """The paper's two cases of Fig. 3 (below / above the horizontal) are ours with s = +1."""
     phi_o = D(phi_o_deg)
     # turning positive: from phi_o < 0 toward the upright (not past it), from phi_o > 0 down
-    phi_d = phi_o / 2.0 if phi_o < 0.0 else wrap_angle(phi_o + D(30))
+    phi_d = phi_o / 2.0 if phi_o < 0.0 else wrap(phi_o + D(30))
     assert goal_direction(phi_o, phi_d) == 1.0
     assert direction(phi_o, phi_d) == paper_direction(phi_o)
 
@@ -131,7 +132,7 @@ def test_dv_dt_never_positive(phi, phi_dot, phi_d, force, compensate, friction):
     a = energy_law.swing_acceleration(BAR, 80.0, phi, phi_dot, e_d, force, compensate, 0.2, 40.0)
     if friction and (abs(math.cos(phi)) < 0.2 or abs(a) >= 40.0):
         return  # saturated: friction can win there (the bias and the bleed make up for it)
-    tau = grip.kinetic_friction(BAR, force, phi_dot) if friction else 0.0
+    tau = kinetic_torque(BAR.nu, force, phi_dot) if friction else 0.0
     v_dot = (energy(BAR, phi, phi_dot) - e_d) * energy_rate(BAR, phi, phi_dot, a, tau)
     assert v_dot <= 1e-12
 

@@ -35,9 +35,9 @@ from typing import Any
 
 from swingup_controller import energy_law, grip
 from swingup_controller.config import ControllerConfig
-from swingup_controller.goal import distance_ahead, in_ellipse, wrap
+from swingup_controller.goal import distance_ahead, in_ellipse
 from swingup_controller.impact import impact_acceleration
-from swingup_core.bar import BarParams, energy, goal_energy
+from swingup_core.bar import BarParams, energy, goal_energy, sign, wrap
 
 #: ObjectState.contact value for a slipping bar.
 SLIP = 1
@@ -328,7 +328,7 @@ class RegraspController:
                                  cfg.max_normal_force)
         self._decel = decel
         self._clamp_force = grip.clamp_force(
-            self.bar, phi, (0.0, -energy_law.sign(velocity) * decel), cfg.clamp_margin,
+            self.bar, phi, (0.0, -sign(velocity) * decel), cfg.clamp_margin,
             cfg.physical_slip, cfg.max_normal_force)
 
     def _stuck(self, state: Any) -> bool:

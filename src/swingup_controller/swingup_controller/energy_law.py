@@ -53,16 +53,12 @@ from __future__ import annotations
 import math
 
 from swingup_core.bar import BarParams, energy
+from swingup_core.friction import kinetic_torque
 
 
 def clip(value: float, limit: float) -> float:
     """``value`` limited to [-limit, limit]."""
     return max(-limit, min(limit, value))
-
-
-def sign(value: float) -> float:
-    """sgn with sgn(0) = 0."""
-    return (value > 0.0) - (value < 0.0)
 
 
 def paper_law(bar: BarParams, gain: float, phi: float, phi_dot: float, e_goal: float) -> float:
@@ -72,7 +68,7 @@ def paper_law(bar: BarParams, gain: float, phi: float, phi_dot: float, e_goal: f
 
 def friction_power(bar: BarParams, normal_force: float, phi_dot: float) -> float:
     """Predicted friction power 2 tau phi_dot of eq. (14) while slipping (eq. 5): <= 0, W."""
-    return -2.0 * bar.nu * normal_force * abs(phi_dot)
+    return kinetic_torque(bar.nu, normal_force, phi_dot) * phi_dot
 
 
 def friction_compensation(
@@ -85,7 +81,7 @@ def friction_compensation(
     """
     c = math.cos(phi)
     c_sat = math.copysign(max(abs(c), cos_min), c)
-    return -2.0 * bar.nu * normal_force * sign(phi_dot) / (bar.mass * bar.com_offset * c_sat)
+    return kinetic_torque(bar.nu, normal_force, phi_dot) / (bar.mass * bar.com_offset * c_sat)
 
 
 def target_energy(e_goal: float, bias: float, dist: float, window: float) -> float:

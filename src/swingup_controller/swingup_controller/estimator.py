@@ -60,8 +60,7 @@ import numpy as np
 
 from swingup_controller.algorithm import Command, RegraspController
 from swingup_controller.config import ControllerConfig
-from swingup_controller.goal import wrap
-from swingup_core.bar import BarParams, energy
+from swingup_core.bar import BarParams, energy, wrap
 from swingup_core.friction import joint_friction, stop_reversal
 from swingup_sim.imperfections import whole_steps
 

@@ -19,15 +19,7 @@ from __future__ import annotations
 
 import math
 
-
-def wrap(angle: float) -> float:
-    """Wrap to (-pi, pi] like ``swingup_core.bar.wrap_angle``, for floats only.
-
-    The control step wraps several angles at 1 kHz; the numpy version costs microseconds
-    per call, this one a fraction.
-    """
-    wrapped = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
+from swingup_core.bar import wrap
 
 
 def ellipse_distance_sq(phi: float, phi_dot: float, phi_d: float, weight_s: float) -> float:
@@ -41,11 +33,6 @@ def in_ellipse(
 ) -> bool:
     """Eq. (22): the state is close enough to the goal to clamp (Algorithm 1 line 6)."""
     return ellipse_distance_sq(phi, phi_dot, phi_d, weight_s) <= epsilon * epsilon
-
-
-def angle_error(phi: float, phi_d: float) -> float:
-    """wrap(phi - phi_d), rad."""
-    return wrap(phi - phi_d)
 
 
 def distance_ahead(phi: float, phi_dot: float, phi_d: float) -> float:

@@ -23,13 +23,9 @@ from __future__ import annotations
 
 import math
 
-from swingup_controller.energy_law import clip, sign
-from swingup_core.bar import BarParams, angular_acceleration, drive_torque, grip_force
-
-
-def kinetic_friction(bar: BarParams, normal_force: float, phi_dot: float) -> float:
-    """Predicted total jaw torque while slipping, eq. (5) for both jaws: -2 nu f_N sgn, N m."""
-    return -2.0 * bar.nu * normal_force * sign(phi_dot)
+from swingup_controller.energy_law import clip
+from swingup_core.bar import BarParams, angular_acceleration, drive_torque, grip_force, sign
+from swingup_core.friction import kinetic_torque
 
 
 def swing_force(
@@ -52,7 +48,7 @@ def swing_force(
     """
     force = previous
     for _ in range(iterations):
-        tau = kinetic_friction(bar, max(force, floor), phi_dot)
+        tau = kinetic_torque(bar.nu, max(force, floor), phi_dot)  # eq. (5), both jaws
         phi_ddot = angular_acceleration(bar, phi, a, tau)
         force = margin * grip_force(bar, phi, phi_dot, phi_ddot, a, physical)
     return min(force, limit)

@@ -29,12 +29,12 @@ from __future__ import annotations
 
 import math
 
-from swingup_core.bar import wrap_angle
+from swingup_core.bar import wrap
 
 
 def from_bottom(phi: float) -> float:
     """rho = wrap(phi - pi): the angle from the hanging position, upright at +-pi."""
-    return wrap_angle(phi - math.pi)
+    return wrap(phi - math.pi)
 
 
 def goal_direction(phi_o: float, phi_d: float) -> float:
@@ -60,7 +60,7 @@ def paper_direction(phi_o: float) -> float:
 
     Kept to document and test the departure; the controller uses :func:`direction`.
     """
-    return 1.0 if abs(wrap_angle(phi_o)) > math.pi / 2.0 else -1.0
+    return 1.0 if abs(wrap(phi_o)) > math.pi / 2.0 else -1.0
 
 
 def impact_acceleration(delta: float, phi_o: float, phi_d: float) -> float:

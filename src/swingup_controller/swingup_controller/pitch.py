@@ -3,7 +3,7 @@
 The pitch psi is constant through the regrasp and sets phi_o = theta_o + psi and
 phi_d = theta_d + psi (line 2). :func:`check_pitch` tells whether a pitch is usable and why
 not; :func:`select_pitch` chooses one when the caller leaves it open. Angles are wrapped to
-(-pi, pi] (``bar.wrap_angle``); psi = 0 is the gripper pointing up.
+(-pi, pi] (``bar.wrap``); psi = 0 is the gripper pointing up.
 
 Constraints, in the order checked (the first failure is the reason given):
 
@@ -54,7 +54,8 @@ from swingup_core.bar import (
     angular_acceleration,
     drive_torque,
     grip_force,
-    wrap_angle,
+    sign,
+    wrap,
 )
 
 #: Gravity at the goal must exceed the static capacity under the swing grip by this factor.
@@ -95,8 +96,8 @@ def assess(theta_o: float, theta_d: float, psi: float, bar: BarParams,
     if not all(math.isfinite(v) for v in (theta_o, theta_d, psi)):
         return PitchAssessment(False, "theta_initial, theta_goal and pitch must be finite",
                                -math.inf, False)
-    phi_o, phi_d = wrap_angle(theta_o + psi), wrap_angle(theta_d + psi)
-    where = (f"psi {math.degrees(wrap_angle(psi)):.1f} deg: phi_o {math.degrees(phi_o):.1f}, "
+    phi_o, phi_d = wrap(theta_o + psi), wrap(theta_d + psi)
+    where = (f"psi {math.degrees(wrap(psi)):.1f} deg: phi_o {math.degrees(phi_o):.1f}, "
              f"phi_d {math.degrees(phi_d):.1f} deg")
     gap = _gap(phi_o, phi_d)
     up = gap > 0.0
@@ -107,7 +108,7 @@ def assess(theta_o: float, theta_d: float, psi: float, bar: BarParams,
         eq = "(24)" if up else "(24) (applied to swing-down too)"
         return _fail(f"{where}: {eq} fails, goal {math.degrees(abs(phi_d)):.1f} deg from "
                      f"upright < lambda {math.degrees(cfg.lambda_rad):.1f} deg", up)
-    if not up and _sign(phi_o) == _sign(phi_d):
+    if not up and sign(phi_o) == sign(phi_d):
         return _fail(f"{where}: swing-down but (26) fails, phi_o and phi_d on the same side "
                      "of the vertical", up)
     a0 = impact_acceleration(cfg.impact, phi_o, phi_d)
@@ -131,10 +132,6 @@ def assess(theta_o: float, theta_d: float, psi: float, bar: BarParams,
 
 def _fail(reason: str, up: bool) -> PitchAssessment:
     return PitchAssessment(False, reason, -math.inf, up)
-
-
-def _sign(x: float) -> int:
-    return (x > 0.0) - (x < 0.0)
 
 
 Reach = tuple[float, float]
@@ -248,7 +245,7 @@ def _no_candidate_reason(theta_o: float, theta_d: float, bar: BarParams,
     """Why no grid pitch passes: the most frequent first-failing check."""
     if not (math.isfinite(theta_o) and math.isfinite(theta_d)):
         return "theta_initial and theta_goal must be finite"
-    if abs(wrap_angle(theta_d - theta_o)) < 1e-9:
+    if abs(wrap(theta_d - theta_o)) < 1e-9:
         return "no pitch: the goal equals the initial angle, there is nothing to regrasp"
     counts: dict[str, int] = {}
     for psi in candidates(cfg.pitch_step_rad):

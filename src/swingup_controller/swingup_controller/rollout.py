@@ -19,8 +19,7 @@ import math
 from dataclasses import dataclass
 
 from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
-from swingup_controller.goal import wrap
-from swingup_core.bar import BarParams, drive_torque, energy
+from swingup_core.bar import BarParams, drive_torque, energy, wrap
 from swingup_core.friction import Contact, joint_friction, stop_reversal
 
 
@@ -109,11 +108,6 @@ class RolloutResult:
     theta_final: float
     theta_dot_final: float
     pivot_excursion: tuple[float, float]  # m, (min, max) of x - x_0 over the run
-
-    @property
-    def pivot_reach(self) -> float:
-        """Largest |x - x_0| (m): how far the arm must reach from the start either way."""
-        return max(-self.pivot_excursion[0], self.pivot_excursion[1])
     peak_pivot_acceleration: float
     steps: int
 

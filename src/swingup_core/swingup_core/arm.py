@@ -52,7 +52,7 @@ import example_robot_data
 import numpy as np
 import pinocchio as pin
 
-from swingup_core.bar import BarParams
+from swingup_core.bar import BarParams, wrap
 
 ARM_JOINTS = ("shoulder_lift_joint", "elbow_joint", "wrist_1_joint")
 LOCKED_JOINTS = ("shoulder_pan_joint", "wrist_2_joint", "wrist_3_joint")
@@ -259,11 +259,7 @@ def inverse_kinematics(
     q1 = upper - geo.angle1
     q2 = upper + rel - geo.angle2 - q1
     q3 = psi - geo.psi0 - q1 - q2
-    return np.array([_wrap(q1), _wrap(q2), _wrap(q3)])
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+    return np.array([wrap(q1), wrap(q2), wrap(q3)])
 
 
 def pivot_pose(arm: ArmModel, data: pin.Data, q: np.ndarray) -> tuple[float, float, float]:

@@ -72,11 +72,20 @@ class BarParams:
         return dataclasses.replace(self, **values)
 
 
-def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
-    """Wrap to (-pi, pi]."""
-    wrapped = np.mod(np.asarray(angle) + np.pi, 2.0 * np.pi) - np.pi
-    wrapped = np.where(wrapped == -np.pi, np.pi, wrapped)
-    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
+def wrap(angle: float) -> float:
+    """Wrap to (-pi, pi], in floats (the control step and the simulator wrap at 1-10 kHz;
+    ``math.remainder`` costs a fraction of numpy's per call). The one wrap of the project."""
+    wrapped = math.remainder(angle, 2.0 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+#: The old name of :func:`wrap`, kept for callers outside the pure library.
+wrap_angle = wrap
+
+
+def sign(value: float) -> float:
+    """sgn with sgn(0) = 0 (as the paper's eq. 5 reads it). The one sign of the project."""
+    return (value > 0.0) - (value < 0.0)
 
 
 def energy(p: BarParams, phi: float, phi_dot: float) -> float:
@@ -162,12 +171,3 @@ def grip_force(
     factor-of-two margin against linear slip (the simulator checks the physical 2 mu f_N).
     """
     return pivot_reaction(p, phi, phi_dot, phi_ddot, a, physical) / p.mu
-
-
-def hold_force(p: BarParams, tau_t: float) -> float:
-    """Smallest per-jaw force that holds the bar at rest against ``tau_t``: |tau_t|/(2 gamma).
-
-    This is the paper's Section III-B choice; Algorithm 1 line 11 clamps with |tau_t|/gamma,
-    i.e. twice this.
-    """
-    return abs(tau_t) / (2.0 * p.gamma)

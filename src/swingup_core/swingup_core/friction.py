@@ -41,12 +41,23 @@ bar always feels the kinetic coefficient nu (eq. 5).
 
 from __future__ import annotations
 
-import math
 from enum import IntEnum
+
+from swingup_core.bar import sign
 
 #: Relative slack on the static capacity: a force of exactly |tau_t| / (2 gamma) must hold,
 #: and tau_t carries round-off of the arm kinematics (~1e-15 relative).
 _HOLD_ROUNDING = 1.0 + 1e-12
+
+
+def kinetic_torque(nu: float, normal_force: float, direction: float) -> float:
+    """Eq. (5) for both jaws, -2 nu f_N sgn(direction) (N m): the drag of a slipping bar.
+
+    ``direction`` is the relative velocity theta_dot (or, at breakaway from rest, the drive
+    tau_t: the motion about to start); sgn(0) = 0. The one kinetic-friction expression of
+    the project (the simulator, the model plant, the EKF and the energy law all call it).
+    """
+    return -2.0 * nu * normal_force * sign(direction)
 
 
 class Contact(IntEnum):
@@ -82,7 +93,7 @@ def joint_friction(
         direction = theta_dot if theta_dot != 0.0 else drive_torque
     else:
         direction = theta_dot
-    return -math.copysign(2.0 * nu * normal_force, direction), Contact.SLIP, theta_dot
+    return kinetic_torque(nu, normal_force, direction), Contact.SLIP, theta_dot
 
 
 def stop_at_zero(
@@ -114,7 +125,7 @@ def stop_at_zero(
         return 0.0, -drive_torque, Contact.CLAMPED if clamped else Contact.STICK
     alpha = (drive_torque + torque) / inertia
     t0 = min(max(-theta_dot / alpha, 0.0), dt) if alpha != 0.0 else dt
-    kinetic = -math.copysign(2.0 * nu * normal_force, drive_torque)
+    kinetic = kinetic_torque(nu, normal_force, drive_torque)
     rest = (drive_torque + kinetic) / inertia * (dt - t0)
     if kinetic * rest > 0.0:  # round-off at |tau_t| ~ 2 nu f_N: stay at zero
         rest = 0.0
@@ -131,11 +142,6 @@ def stop_reversal(theta_dot_new: float, torque: float) -> float:
     if torque * theta_dot_new > 0.0:
         return 0.0
     return theta_dot_new
-
-
-def clamp_capacity(normal_force: float, gamma: float) -> float:
-    """Static torsional capacity of the two jaws, 2 gamma f_N (N m), eq. (4) for both jaws."""
-    return 2.0 * gamma * normal_force
 
 
 def linear_capacity(normal_force: float, mu: float) -> float:

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from swingup_core.bar import BarParams, energy
+from swingup_core.bar import BarParams, energy, wrap
 from swingup_core.params import doc, require_non_negative
 
 #: Mismatch fields -> the BarParams field they scale.
@@ -217,11 +217,6 @@ def episode_rng(seed: int, episode: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(episode)])
 
 
-def _wrap(angle: float) -> float:
-    wrapped = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
-
-
 def measured(true_now: Any, sensed: Any, d_theta: float, d_theta_dot: float,
              bar: BarParams) -> Any:
     """The measured copy of ``true_now``: the bar as ``sensed`` (a delayed state) plus noise.
@@ -233,15 +228,15 @@ def measured(true_now: Any, sensed: Any, d_theta: float, d_theta_dot: float,
     the bar joint's entries of ``joint_positions``/``joint_velocities`` follow. Step,
     episode, time and every arm field stay current.
     """
-    theta = _wrap(sensed.theta + d_theta)
+    theta = wrap(sensed.theta + d_theta)
     theta_dot = sensed.theta_dot + d_theta_dot
     psi_dot = true_now.phi_dot - true_now.theta_dot
-    phi, phi_dot = _wrap(theta + true_now.psi), theta_dot + psi_dot
+    phi, phi_dot = wrap(theta + true_now.psi), theta_dot + psi_dot
     joints_q = true_now.joint_positions
     joints_v = true_now.joint_velocities
     if joints_q:
         # The bar joint's angle is unwrapped in the simulator: keep its turn count.
-        q_bar = joints_q[-1] + _wrap(theta - joints_q[-1])
+        q_bar = joints_q[-1] + wrap(theta - joints_q[-1])
         joints_q = (*joints_q[:-1], q_bar)
         joints_v = (*joints_v[:-1], theta_dot)
     return dataclasses.replace(

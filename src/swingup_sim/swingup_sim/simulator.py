@@ -83,8 +83,14 @@ import numpy as np
 import pinocchio as pin
 
 from swingup_core import arm as arm_model
-from swingup_core.bar import BarParams, energy, goal_energy
-from swingup_core.friction import Contact, joint_friction, linear_capacity, stop_at_zero
+from swingup_core.bar import BarParams, energy, goal_energy, wrap
+from swingup_core.friction import (
+    Contact,
+    joint_friction,
+    kinetic_torque,
+    linear_capacity,
+    stop_at_zero,
+)
 from swingup_core.params import doc, require_non_negative, require_positive
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -220,11 +226,6 @@ class RunStats:
     def torque_ratio(self) -> np.ndarray:
         """Peak |joint torque| / effortLimit per arm joint."""
         return self.peak_torque / self.effort_limit
-
-    @property
-    def velocity_ratio(self) -> np.ndarray:
-        """Peak |joint velocity| / velocityLimit per arm joint."""
-        return self.peak_velocity / self.velocity_limit
 
 
 class Simulator:
@@ -439,8 +440,8 @@ class Simulator:
         ip = self._ip
         tau_t = self._ml * (s * (self._g + az) - c * a_cmd) - ip * ap
         fric = self._fric
-        if vb > fric[2] or vb < -fric[2]:  # outside the band: joint_friction's eq. (5), inlined
-            tau_f, contact = -math.copysign(2.0 * fric[0] * fn, vb), Contact.SLIP
+        if vb > fric[2] or vb < -fric[2]:  # outside the band: joint_friction's eq. (5) branch
+            tau_f, contact = kinetic_torque(fric[0], fn, vb), Contact.SLIP
         else:
             tau_f, contact, vb_used = joint_friction(vb, tau_t, fn, *fric)
             if vb_used != vb:
@@ -531,9 +532,9 @@ class Simulator:
             step=self._step,
             episode=self._episode,
             t=self._step * self.cfg.control_dt,
-            theta=_wrap(theta),
+            theta=wrap(theta),
             theta_dot=theta_dot,
-            phi=_wrap(phi),
+            phi=wrap(phi),
             phi_dot=phi_dot,
             psi=psi,
             theta_goal=goal,
@@ -565,10 +566,3 @@ class Simulator:
                 f"{self._margin * 1e3:.1f} mm from the arm's singular reach (margin "
                 f"{self.cfg.singularity_margin * 1e3:.0f} mm); reset the simulator"
             )
-
-
-
-def _wrap(angle: float) -> float:
-    """Wrap to (-pi, pi] in floats (bar.wrap_angle's numpy version is slower per call)."""
-    wrapped = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
