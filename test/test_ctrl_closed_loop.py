@@ -19,6 +19,7 @@ from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.grip import swing_force
 from swingup_controller.impact import goal_direction, impact_acceleration, paper_direction
+from swingup_controller.outcome import Reason
 from swingup_controller.rollout import ModelPlant, run
 from swingup_core import arm as arm_model
 from swingup_core.bar import BarParams, energy, goal_energy, wrap
@@ -54,7 +55,7 @@ def _run(case, friction: bool, cfg: ControllerConfig, observer=None):
 
 
 def _report(name, result, sim):
-    print(f"\n{name}: {result.phase.name} ({result.reason}), catch {result.catch_time:.3f} s, "
+    print(f"\n{name}: {result.phase.name} ({result.text}), catch {result.catch_time:.3f} s, "
           f"theta_final {math.degrees(sim.state.theta):.3f} deg, theta_dot "
           f"{sim.state.theta_dot:.4f} rad/s, peak |a| {result.peak_pivot_acceleration:.1f} "
           f"m/s^2, pivot {result.pivot_excursion[0]:+.3f}..{result.pivot_excursion[1]:+.3f} m, "
@@ -96,7 +97,7 @@ def test_friction_on_both_cases_succeed(case):
     """Friction on (eq. 7), default compensated law: DONE within 0.5 deg and 0.05 rad/s."""
     result, sim, _ = _run(case, True, CFG)
     _report(f"friction on, {'case 1' if case is CASE_1 else 'case 2'}", result, sim)
-    assert result.phase == Phase.DONE, result.reason
+    assert result.phase == Phase.DONE, result.text
     assert abs(wrap(sim.state.theta - case[1])) <= D(0.5)
     assert abs(sim.state.theta_dot) <= 0.05
     assert sim.state.linear_slip_count == 0
@@ -120,9 +121,9 @@ def test_bare_law_stalls_with_friction(case):
             deficits.append(energy(BAR, state.phi, state.phi_dot) - e_d)
 
     bare = run(RegraspController(BAR, PAPER), plant, RegraspGoal(1, theta_d, PSI), 3.5, watch)
-    print(f"\nbare law, friction on: {bare.phase.name} ({bare.reason}); E - E_d after 1 s "
+    print(f"\nbare law, friction on: {bare.phase.name} ({bare.text}); E - E_d after 1 s "
           f"{min(deficits):.2e}..{max(deficits):.2e} J")
-    assert bare.phase == Phase.ABORTED and "timeout" in bare.reason
+    assert bare.phase == Phase.ABORTED and bare.reason == Reason.NO_CATCH
     assert max(deficits) < 0.0  # short of the goal's energy all along
 
 
@@ -172,3 +173,41 @@ def test_impact_moves_the_bar_toward_the_goal(case):
     if case is CASE_1:
         assert paper_direction(phi_o) * CFG.impact == -ours
         assert abs(kick(-ours)) < 1e-9  # the paper's sign: the bar does not break free
+
+
+@pytest.mark.parametrize(("margin", "slips"), [(1.02, False), (0.98, True)])
+def test_the_swing_grip_holds_at_the_slip_bound(margin, slips):
+    """Eq. (11) in closed loop at its bound (case 1, friction on, the simulator as referee).
+
+    The simulator's jaws carry 2 mu f_N (two jaws), the controller sizes f_N with mu: with
+    the plant's mu halved, ``grip_margin`` is the margin against linear slip itself. The
+    loop runs at the simulator's substep (10 kHz), so the force is sized at the state where
+    the reaction is checked (the in-period excursion at 1 ms is up to 20 %): 2 % above the
+    bound holds the bar through impact and swing to DONE, 2 % below loses it at once. The
+    paper's cases at the default margins peak at 0.61 of the capacity, too far from the
+    bound to notice a term of eq. (9) missing (issue 18).
+    """
+    theta_o, theta_d, end = CASE_1
+    dt = 1e-4
+    probe = _sim(True, end).cfg
+    plant_bar = dataclasses.replace(BAR, mu=BAR.mu / 2.0)
+    sim = Simulator(plant_bar, dataclasses.replace(probe, control_dt=dt))
+    sim.reset(theta_o, PSI, theta_d)
+    cfg = dataclasses.replace(CFG, grip_margin=margin, control_period_s=dt)
+    use = []
+
+    def watch(state, cmd):
+        if state.step and cmd.phase in (Phase.IMPACT, Phase.SWING):
+            use.append(state.pivot_reaction / (2.0 * plant_bar.mu * state.normal_force))
+
+    result = run(RegraspController(BAR, cfg), sim, RegraspGoal(sim.state.episode, theta_d, PSI),
+                 4.0, watch)
+    print(f"\ngrip margin {margin}: {result.phase.name} ({result.text}), largest use of the "
+          f"linear capacity {max(use, default=math.nan):.4f}")
+    if slips:
+        assert result.phase == Phase.ABORTED and result.reason == Reason.LINEAR_SLIP
+        assert sim.state.linear_slip_count > 0
+    else:
+        assert result.phase == Phase.DONE, result.text
+        assert sim.state.linear_slip_count == 0
+        assert 0.97 < max(use) <= 1.0  # it did run at the bound

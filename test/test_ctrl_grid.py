@@ -42,7 +42,7 @@ def _regrasp(sim: Simulator, theta_o: float, theta_d: float, psi: float) -> str:
     s = sim.state
     error = abs(wrap(s.theta - theta_d))
     if result.phase != Phase.DONE:
-        return f"{result.phase.name}: {result.reason}"
+        return f"{result.phase.name}: {result.text}"
     if error > D(0.5) or abs(s.theta_dot) > 0.05 or s.linear_slip_count:
         return (f"final {math.degrees(error):.3f} deg, {s.theta_dot:.3f} rad/s, "
                 f"slip {s.linear_slip_count}")

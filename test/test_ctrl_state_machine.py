@@ -9,6 +9,7 @@ import pytest
 
 from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
+from swingup_controller.outcome import Reason
 from swingup_controller.rollout import ModelPlant, ModelState, run
 from swingup_core.bar import BarParams, drive_torque
 
@@ -31,7 +32,7 @@ def _armed(cfg: ControllerConfig = CFG, **goal) -> tuple[RegraspController, Mode
 def _drive(ctl: RegraspController, plant: ModelPlant, steps: int) -> list[Phase]:
     phases = []
     for _ in range(steps):
-        cmd = ctl.update(plant.state)
+        cmd = ctl.update(plant.state.plant_state())
         phases.append(cmd.phase)
         plant.step(cmd.pivot_acceleration, cmd.normal_force)
     return phases
@@ -39,13 +40,13 @@ def _drive(ctl: RegraspController, plant: ModelPlant, steps: int) -> list[Phase]
 
 def test_idle_holds_and_brakes():
     ctl = RegraspController(BAR, CFG)
-    state = ModelState(phi=D(20), psi=PSI, theta=D(-110), pivot_velocity=0.5)
+    state = ModelState(phi=D(20), psi=PSI, theta=D(-110), pivot_velocity=0.5).plant_state()
     cmd = ctl.update(state)
     assert cmd.phase == Phase.IDLE
     assert cmd.pivot_acceleration < 0.0  # braking the moving pivot
     for a in (0.0, cmd.pivot_acceleration):  # clamp of line 11 through the brake
         assert cmd.normal_force * BAR.gamma > abs(drive_torque(BAR, D(20), a))
-    still = ctl.update(dataclasses.replace(state, step=1, pivot_velocity=0.0))
+    still = ctl.update(state._replace(step=1, pivot_velocity=0.0))
     assert still.pivot_acceleration == 0.0 and still.normal_force > 0.0
 
 
@@ -76,19 +77,19 @@ def test_waits_for_its_episode():
     plant.reset(THETA_O, PSI, THETA_D)
     ctl = RegraspController(BAR, CFG)
     assert ctl.arm(RegraspGoal(plant.state.episode + 1, THETA_D, PSI))[0]
-    cmd = ctl.update(plant.state)  # still the old episode: held
+    cmd = ctl.update(plant.state.plant_state())  # still the old episode: held
     assert cmd.phase == Phase.IMPACT and cmd.pivot_acceleration == 0.0
     plant.reset(THETA_O, PSI, THETA_D)
-    cmd = ctl.update(plant.state)
+    cmd = ctl.update(plant.state.plant_state())
     assert cmd.phase == Phase.IMPACT and abs(cmd.pivot_acceleration) == CFG.impact
 
 
 def test_duplicate_step_same_command_no_advance():
     ctl, plant = _armed()
     _drive(ctl, plant, 25)
-    first = ctl.update(plant.state)
+    first = ctl.update(plant.state.plant_state())
     steps = ctl.record.steps
-    again = ctl.update(plant.state)
+    again = ctl.update(plant.state.plant_state())
     assert again == first and ctl.record.steps == steps
 
 
@@ -109,7 +110,8 @@ def test_arm_refused_while_busy_and_for_bad_goals():
 def test_abort_on_timeout():
     ctl, plant = _armed(timeout=0.05)
     phases = _drive(ctl, plant, 80)
-    assert phases[-1] == Phase.ABORTED and "timeout" in ctl.record.reason
+    assert phases[-1] == Phase.ABORTED and ctl.record.reason == Reason.NO_CATCH
+    assert "timeout" in ctl.record.text
     assert phases.index(Phase.ABORTED) == 51  # 0.05 s of sim time, whatever the wall clock
 
 
@@ -117,15 +119,17 @@ def test_abort_on_settle_timeout():
     cfg = dataclasses.replace(CFG, settle_timeout_s=0.002, rest_velocity=1e-9)
     ctl, plant = _armed(cfg)
     run(ctl, plant, None, 5.0)
-    assert ctl.phase == Phase.ABORTED and "not at rest" in ctl.record.reason
+    assert ctl.phase == Phase.ABORTED and ctl.record.reason == Reason.NOT_SETTLED
+    assert "not at rest" in ctl.record.text
 
 
 def test_cancel():
     ctl, plant = _armed()
     _drive(ctl, plant, 30)
     assert ctl.cancel("operator")
-    cmd = ctl.update(plant.state)
-    assert cmd.phase == Phase.ABORTED and "cancelled: operator" in ctl.record.reason
+    cmd = ctl.update(plant.state.plant_state())
+    assert cmd.phase == Phase.ABORTED and ctl.record.reason == Reason.CANCELED
+    assert "cancelled: operator" in ctl.record.text
     assert cmd.normal_force > 10.0  # clamped
     assert not ctl.cancel("again")
     assert not RegraspController(BAR, CFG).cancel("idle")
@@ -134,8 +138,9 @@ def test_cancel():
 def test_abort_on_linear_slip():
     ctl, plant = _armed()
     _drive(ctl, plant, 30)
-    cmd = ctl.update(dataclasses.replace(plant.state, linear_slip=True))
-    assert cmd.phase == Phase.ABORTED and "linear slip" in ctl.record.reason
+    cmd = ctl.update(plant.state.plant_state()._replace(linear_slip=True))
+    assert cmd.phase == Phase.ABORTED and ctl.record.reason == Reason.LINEAR_SLIP
+    assert "linear slip" in ctl.record.text
 
 
 @pytest.mark.parametrize(
@@ -153,9 +158,9 @@ def test_abort_on_lost_state(change, words):
     state = plant.state
     values = {k: (getattr(state, k) + v if k != "episode" else state.episode + v)
               for k, v in change.items()}
-    cmd = ctl.update(dataclasses.replace(state, **values))
-    assert cmd.phase == Phase.ABORTED and "lost state" in ctl.record.reason
-    assert words in ctl.record.reason
+    cmd = ctl.update(state.plant_state()._replace(**values))
+    assert cmd.phase == Phase.ABORTED and ctl.record.reason == Reason.LOST_STATE
+    assert "lost state" in ctl.record.text and words in ctl.record.text
 
 
 def test_abort_on_pitch_mismatch():
@@ -163,20 +168,23 @@ def test_abort_on_pitch_mismatch():
     plant.reset(THETA_O, PSI + 0.1, THETA_D)
     ctl = RegraspController(BAR, CFG)
     ctl.arm(RegraspGoal(plant.state.episode, THETA_D, PSI))
-    assert ctl.update(plant.state).phase == Phase.ABORTED
-    assert "pitch" in ctl.record.reason
+    assert ctl.update(plant.state.plant_state()).phase == Phase.ABORTED
+    assert ctl.record.reason == Reason.OTHER and "pitch" in ctl.record.text
 
 
 def test_abort_when_the_clamp_loses_the_bar():
     ctl, plant = _armed()
-    cmd = ctl.update(plant.state)
-    while cmd.phase != Phase.CATCH:
+    cmd = ctl.update(plant.state.plant_state())
+    for _ in range(round(CFG.timeout_s / CFG.control_period_s)):  # bounded: fail, not spin
+        if cmd.phase == Phase.CATCH:
+            break
         plant.step(cmd.pivot_acceleration, cmd.normal_force)
-        cmd = ctl.update(plant.state)
+        cmd = ctl.update(plant.state.plant_state())
+    assert cmd.phase == Phase.CATCH, f"no catch within the timeout: {cmd.phase.name}"
     away = dataclasses.replace(plant.state, step=plant.state.step + 1, t=plant.state.t + 0.001,
                                theta=THETA_D + D(5), theta_dot=3.0, contact=1)
-    assert ctl.update(away).phase == Phase.ABORTED
-    assert "lost the bar" in ctl.record.reason
+    assert ctl.update(away.plant_state()).phase == Phase.ABORTED
+    assert ctl.record.reason == Reason.CLAMP_LOST and "lost the bar" in ctl.record.text
 
 
 def test_after_done_holds():
@@ -184,6 +192,6 @@ def test_after_done_holds():
     run(ctl, plant, None, 5.0)
     assert ctl.phase == Phase.DONE
     plant.step(0.0, 50.0)
-    cmd = ctl.update(plant.state)
+    cmd = ctl.update(plant.state.plant_state())
     assert cmd.phase == Phase.DONE and abs(cmd.pivot_acceleration) < 1e-9
     assert 0.0 < cmd.normal_force < CFG.max_normal_force  # gravity only, with line 11's margin

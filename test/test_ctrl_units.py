@@ -6,6 +6,7 @@ import dataclasses
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -19,7 +20,15 @@ from swingup_controller.impact import (
     impact_acceleration,
     paper_direction,
 )
-from swingup_core.bar import BarParams, drive_torque, energy, energy_rate, goal_energy, wrap
+from swingup_core.bar import (
+    BarParams,
+    drive_torque,
+    energy,
+    energy_rate,
+    goal_energy,
+    grip_force,
+    wrap,
+)
 from swingup_core.friction import kinetic_torque
 from swingup_core.params import ConfigError
 
@@ -187,6 +196,65 @@ def test_brake_is_dead_beat_within_the_limit():
     assert grip.brake_acceleration(0.005, 20.0, 0.001) == pytest.approx(-5.0)
     assert grip.brake_acceleration(-2.0, 20.0, 0.001) == 20.0
     assert grip.brake_acceleration(0.0, 20.0, 0.001) == 0.0
+
+
+def _eq_11_written_out(phi: float, phi_dot: float, phi_ddot: float, a: float,
+                      physical: bool) -> float:
+    """Eqs. (9)-(11) as the paper writes them, in vectors (not through bar.py).
+
+    The motion plane is the world x-z plane and k the rotation axis, world +y (so that
+    k x l = d l / d phi); l points from the pivot to the COM, l (sin phi, 0, cos phi).
+    (9)  a_COM = a_gp + phi_ddot k x l + phi_dot k x (phi_dot k x l), a_gp = (a, 0, 0)
+    (10) F = m a_COM (the paper) or m (a_COM - g), g = (0, 0, -g) (the project's departure:
+         the grip also carries the weight)
+    (11) f_N = ||F|| / mu
+    """
+    m, l = BAR.mass, BAR.com_offset
+    k = np.array([0.0, 1.0, 0.0])
+    lever = l * np.array([math.sin(phi), 0.0, math.cos(phi)])
+    a_com = (np.array([a, 0.0, 0.0]) + np.cross(phi_ddot * k, lever)
+             + np.cross(phi_dot * k, np.cross(phi_dot * k, lever)))
+    force = m * (a_com - np.array([0.0, 0.0, -BAR.gravity])) if physical else m * a_com
+    return float(np.linalg.norm(force)) / BAR.mu
+
+
+def _eq_3_phi_ddot(phi: float, phi_dot: float, a: float, normal_force: float) -> float:
+    """Eq. (3) for phi_ddot with the jaws slipping, 2 tau = -2 nu f_N sgn(phi_dot) (eq. 5)."""
+    m, l = BAR.mass, BAR.com_offset
+    two_tau = -2.0 * BAR.nu * normal_force * float(np.sign(phi_dot))
+    return ((m * BAR.gravity * l * math.sin(phi) - m * a * l * math.cos(phi) + two_tau)
+            / (BAR.inertia_com + m * l * l))
+
+
+@given(angles, rates, st.floats(-500.0, 500.0), st.floats(-60.0, 60.0), st.booleans())
+def test_grip_force_is_eqs_9_to_11(phi, phi_dot, phi_ddot, a, physical):
+    expected = _eq_11_written_out(phi, phi_dot, phi_ddot, a, physical)
+    got = grip_force(BAR, phi, phi_dot, phi_ddot, a, physical)
+    assert got == pytest.approx(expected, rel=1e-9, abs=1e-12)
+
+
+@given(angles, rates, st.floats(-60.0, 60.0), st.booleans())
+def test_swing_force_is_the_fixed_point_of_eqs_3_and_11(phi, phi_dot, a, physical):
+    """The swing's grip: f_N = ||F(phi_ddot(f_N))|| / mu, phi_ddot from eq. (3) with the
+    friction of that very force, solved here by plain substitution."""
+    force = 0.0
+    for _ in range(60):
+        force = _eq_11_written_out(phi, phi_dot, _eq_3_phi_ddot(phi, phi_dot, a, force), a,
+                                   physical)
+    got = grip.swing_force(BAR, phi, phi_dot, a, physical, 1.0, 0.0, math.inf, iterations=30)
+    assert got == pytest.approx(force, rel=1e-9, abs=1e-12)
+
+
+def test_grip_force_departure_at_rest():
+    """Hanging at rest the grip carries the weight, m g / mu (physical); eq. (10) as printed
+    gives 0. Swinging through the bottom at 5 rad/s adds the centripetal m l phi_dot^2."""
+    assert grip_force(BAR, math.pi, 0.0, 0.0, 0.0, True) == pytest.approx(
+        BAR.mass * BAR.gravity / BAR.mu)
+    assert grip_force(BAR, math.pi, 0.0, 0.0, 0.0, False) == pytest.approx(0.0, abs=1e-15)
+    centripetal = BAR.mass * BAR.com_offset * 25.0
+    assert grip_force(BAR, math.pi, 5.0, 0.0, 0.0, False) == pytest.approx(centripetal / BAR.mu)
+    assert grip_force(BAR, math.pi, 5.0, 0.0, 0.0, True) == pytest.approx(
+        (centripetal + BAR.mass * BAR.gravity) / BAR.mu)
 
 
 def test_swing_force_is_eq_11_fixed_point():

@@ -49,7 +49,7 @@ def _filter(cfg: ControllerConfig, measured, commands, start: int = 0):
     ekf = PendulumEKF(BAR, cfg)
     out = {}
     for k in range(start, len(measured)):
-        out[k] = ekf.estimate(measured[k])
+        out[k] = ekf.estimate(measured[k].plant_state())
         if k < len(commands):
             ekf.record(*commands[k])
     return out
@@ -116,13 +116,13 @@ def test_the_same_state_again_is_not_filtered_twice_and_a_reset_restarts():
     measured, _, commands = _swing(40)
     ekf = PendulumEKF(BAR, CFG)
     for k in range(30):
-        ekf.estimate(measured[k])
+        ekf.estimate(measured[k].plant_state())
         ekf.record(*commands[k])
-    first = ekf.estimate(measured[30])
+    first = ekf.estimate(measured[30].plant_state())
     x, p = ekf.x, ekf.p
-    assert ekf.estimate(measured[30]) is first
+    assert ekf.estimate(measured[30].plant_state()) is first
     assert (ekf.x, ekf.p) == (x, p)
-    again = ekf.estimate(measured[5])  # not the next step: start afresh
+    again = ekf.estimate(measured[5].plant_state())  # not the next step: start afresh
     assert again.phi == pytest.approx(measured[5].phi)
     assert again.theta_dot == pytest.approx(0.0, abs=1e-9)
 
@@ -131,7 +131,8 @@ def test_make_controller_and_the_config():
     assert type(make_controller(BAR, CFG)) is RegraspController
     wrapped = make_controller(BAR, dataclasses.replace(CFG, estimator="ekf"))
     assert isinstance(wrapped, EstimatingController)
-    assert wrapped.phase == wrapped.controller.phase  # the rest is the controller's
+    assert isinstance(wrapped, RegraspController)  # Algorithm 1 itself, not a forwarder
+    assert not hasattr(wrapped, "__getattr__")
     with pytest.raises(ValueError, match="estimator must be one of none, ekf"):
         ControllerConfig(estimator="kalman")
     with pytest.raises(ValueError, match="estimator_theta_std"):

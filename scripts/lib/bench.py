@@ -130,7 +130,7 @@ def bench_library(rounds: int) -> dict[str, Any]:
     sim_seconds = sim.state.t
     n = len(states)
     if result.phase.name != "DONE":
-        raise RuntimeError(f"the library regrasp did not succeed: {result.reason}")
+        raise RuntimeError(f"the library regrasp did not succeed: {result.text}")
     model, data, fid = sim._model, sim._data, sim._fid
     lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     zeros = np.zeros(model.nv)
@@ -217,7 +217,7 @@ def _library_split(sim, bar, cfg, regrasp) -> dict[str, float]:
         while True:
             state = sim.state
             t0 = clock()
-            cmd = ctl.update(state)
+            cmd = ctl.update(state.plant_state())
             t1 = clock()
             if cmd.phase.name in ("DONE", "ABORTED"):
                 break

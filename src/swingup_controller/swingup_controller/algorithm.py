@@ -11,9 +11,10 @@ it gets the same command again and the machine does not advance. After :meth:`ar
 of an older episode are held (phase IMPACT, hold command) until the first state of the
 goal's episode, which starts the impact.
 
-One :meth:`RegraspController.update` per control step answers one state (duck-typed: any
-object with the fields of ``swingup_interfaces/msg/ObjectState`` plus ``t``, the sim time in
-s, e.g. the simulator library's ``Simulator.state``) with one :class:`Command`. Line 1
+One :meth:`RegraspController.update` per control step answers one
+:class:`~swingup_core.plant.PlantState` (ObjectState's fields that the algorithm reads plus
+``t``, the sim time in s; each source has its adapter, e.g. ``SimState.plant_state()``) with
+one :class:`Command`. Line 1
 (pitch) is ``pitch.select_pitch``, done by the caller before resetting the plant; lines 2-4
 happen in :meth:`arm`; line 5 is IMPACT; lines 6-10 SWING; line 11 CATCH; line 12 BRAKE.
 
@@ -37,10 +38,11 @@ from swingup_controller import energy_law, grip
 from swingup_controller.config import ControllerConfig
 from swingup_controller.goal import distance_ahead, in_ellipse
 from swingup_controller.impact import impact_acceleration
+from swingup_controller.outcome import Reason
 from swingup_core.bar import BarParams, energy, goal_energy, sign, wrap
+from swingup_core.friction import Contact
+from swingup_core.plant import PlantState
 
-#: ObjectState.contact value for a slipping bar.
-SLIP = 1
 #: Largest |measured pitch - goal pitch| accepted at the start, rad.
 PITCH_TOLERANCE = 0.01
 
@@ -87,7 +89,8 @@ class Record:
     """What happened in the last regrasp (sim times in s from the impact start)."""
 
     phase: Phase = Phase.IDLE
-    reason: str = ""
+    reason: Reason = Reason.NONE  # why it ABORTED (NONE otherwise): classify by this
+    text: str = ""  # the same in words, for people
     catch_time: float = math.nan
     energy_error_at_catch: float = math.nan  # J, E - E_d
     peak_pivot_acceleration: float = 0.0  # m/s^2, largest |commanded|
@@ -176,12 +179,12 @@ class RegraspController:
         """Abort a regrasp under way (the bar is then clamped and the arm braked)."""
         if not self.active:
             return False
-        self._abort(f"cancelled: {reason}")
+        self._abort(Reason.CANCELED, f"cancelled: {reason}")
         return True
 
     # -- the control step ----------------------------------------------------------------
 
-    def update(self, state: Any) -> Command:
+    def update(self, state: PlantState) -> Command:
         """Answer one state; a repeated (episode, step) gets the same command again."""
         key = (int(state.episode), int(state.step))
         if key == self._last_key:
@@ -190,7 +193,7 @@ class RegraspController:
         self._last_key, self._last_cmd = key, cmd
         return cmd
 
-    def _step(self, state: Any) -> Command:
+    def _step(self, state: PlantState) -> Command:
         if self.active:
             self._supervise(state)
         elif self._goal is not None and state.episode != self._goal.episode:
@@ -205,7 +208,7 @@ class RegraspController:
             return self._brake_step(state)
         return self._hold(state, self.phase)
 
-    def _supervise(self, state: Any) -> None:
+    def _supervise(self, state: PlantState) -> None:
         """Episode, lost-state, linear-slip and timeout checks of an active regrasp."""
         goal = self._goal
         assert goal is not None
@@ -215,51 +218,57 @@ class RegraspController:
             self._start(state)
             return
         if state.episode != goal.episode:
-            self._abort(f"lost state: episode changed {goal.episode} -> {state.episode}")
+            self._abort(Reason.LOST_STATE,
+                        f"lost state: episode changed {goal.episode} -> {state.episode}")
         elif state.step != self._last_step + 1:
-            self._abort(f"lost state: step {self._last_step} followed by {state.step}")
+            self._abort(Reason.LOST_STATE,
+                        f"lost state: step {self._last_step} followed by {state.step}")
         elif state.t - self._last_t > self.cfg.lost_state_periods * self.cfg.control_period_s:
-            self._abort(f"lost state: {state.t - self._last_t:.4f} s since the previous state")
+            self._abort(Reason.LOST_STATE,
+                        f"lost state: {state.t - self._last_t:.4f} s since the previous state")
         elif state.linear_slip:
-            self._abort(f"linear slip at t = {state.t - self._t_start:.3f} s")
+            self._abort(Reason.LINEAR_SLIP, f"linear slip at t = {state.t - self._t_start:.3f} s")
         else:
             self._check_timeout(state)
         self._last_step, self._last_t = int(state.step), float(state.t)
 
-    def _start(self, state: Any) -> None:
+    def _start(self, state: PlantState) -> None:
         goal = self._goal
         assert goal is not None
         self._started = True
         self._t_start = float(state.t)
         self._last_step, self._last_t = int(state.step), float(state.t)
         if abs(wrap(state.psi - goal.pitch)) > PITCH_TOLERANCE:
-            self._abort(f"pitch mismatch: plant at {state.psi:.4f} rad, goal {goal.pitch:.4f}")
+            # No code of its own in RegraspOutcome: OTHER (nothing moved yet).
+            self._abort(Reason.OTHER,
+                        f"pitch mismatch: plant at {state.psi:.4f} rad, goal {goal.pitch:.4f}")
             return
         phi_d = wrap(goal.theta_goal + state.psi)
         self._impact_accel = impact_acceleration(self._impact, state.phi, phi_d)
 
-    def _check_timeout(self, state: Any) -> None:
+    def _check_timeout(self, state: PlantState) -> None:
         # Half a period of slack: sim times are sums of periods, not exact multiples.
         slack = 0.5 * self.cfg.control_period_s
         elapsed = state.t - self._t_start
         if self.phase in (Phase.IMPACT, Phase.SWING) and elapsed > self._timeout + slack:
-            self._abort(f"timeout: no catch within {self._timeout:.3f} s")
+            self._abort(Reason.NO_CATCH, f"timeout: no catch within {self._timeout:.3f} s")
         elif (self.phase in (Phase.CATCH, Phase.BRAKE)
               and state.t - self._t_catch > self.cfg.settle_timeout_s + slack):
-            self._abort(f"timeout: not at rest {self.cfg.settle_timeout_s:.3f} s after the catch")
+            self._abort(Reason.NOT_SETTLED,
+                        f"timeout: not at rest {self.cfg.settle_timeout_s:.3f} s after the catch")
 
-    def _abort(self, reason: str) -> None:
+    def _abort(self, reason: Reason, text: str) -> None:
         self.phase = Phase.ABORTED
         self.record.phase = Phase.ABORTED
-        self.record.reason = reason
+        self.record.reason, self.record.text = reason, text
 
     # -- phases --------------------------------------------------------------------------
 
-    def _phi_goal(self, state: Any) -> float:
+    def _phi_goal(self, state: PlantState) -> float:
         assert self._goal is not None
         return wrap(self._goal.theta_goal + state.psi)
 
-    def _impact_step(self, state: Any) -> Command:
+    def _impact_step(self, state: PlantState) -> Command:
         """Line 5: a(0) = delta g for Delta t, with the eq. (11) grip so the bar is released."""
         if not self._started:
             return self._hold(state, Phase.IMPACT)
@@ -268,7 +277,7 @@ class RegraspController:
             return self._swing_step(state)
         return self._swing_command(state, self._impact_accel, Phase.IMPACT)
 
-    def _swing_step(self, state: Any) -> Command:
+    def _swing_step(self, state: PlantState) -> Command:
         """Lines 6-10: the energy law until the state enters the goal ellipse."""
         assert self._goal is not None
         phi_d = self._phi_goal(state)
@@ -284,7 +293,7 @@ class RegraspController:
             return self._swing_command(state, a, Phase.SWING)
         return self._compensated_step(state, phi_d, e_goal)
 
-    def _compensated_step(self, state: Any, phi_d: float, e_goal: float) -> Command:
+    def _compensated_step(self, state: PlantState, phi_d: float, e_goal: float) -> Command:
         """Eq. (18) aimed at E* with one-sided friction compensation and the bleed."""
         cfg = self.cfg
         dist = distance_ahead(state.phi, state.phi_dot, phi_d)
@@ -302,17 +311,17 @@ class RegraspController:
         self._force = max(grip_force, bleed)
         return self._command(a, self._force, Phase.SWING)
 
-    def _swing_force(self, state: Any, a: float, floor: float = 0.0,
+    def _swing_force(self, state: PlantState, a: float, floor: float = 0.0,
                      iterations: int = 2) -> float:
         return grip.swing_force(self.bar, state.phi, state.phi_dot, a, self.cfg.physical_slip,
                                 self.cfg.grip_margin, self._grip, self.cfg.max_normal_force,
                                 floor, iterations)
 
-    def _swing_command(self, state: Any, a: float, phase: Phase) -> Command:
+    def _swing_command(self, state: PlantState, a: float, phase: Phase) -> Command:
         self._grip = self._force = self._swing_force(state, a)
         return self._command(a, self._force, phase)
 
-    def _enter_catch(self, state: Any, phi_d: float) -> Command:
+    def _enter_catch(self, state: PlantState, phi_d: float) -> Command:
         self.phase = Phase.CATCH
         self._t_catch = float(state.t)
         self.record.catch_time = self._t_catch - self._t_start
@@ -331,19 +340,19 @@ class RegraspController:
             self.bar, phi, (0.0, -sign(velocity) * decel), cfg.clamp_margin,
             cfg.physical_slip, cfg.max_normal_force)
 
-    def _stuck(self, state: Any) -> bool:
-        slipping = getattr(state, "contact", 0) == SLIP
-        return not slipping and abs(state.theta_dot) <= self.cfg.stick_velocity
+    def _stuck(self, state: PlantState) -> bool:
+        return state.contact != Contact.SLIP and abs(state.theta_dot) <= self.cfg.stick_velocity
 
-    def _escaped(self, state: Any) -> bool:
+    def _escaped(self, state: PlantState) -> bool:
         assert self._goal is not None
         error = abs(wrap(state.theta - self._goal.theta_goal))
         return error > self.cfg.escape_tolerance
 
-    def _catch_step(self, state: Any) -> Command:
+    def _catch_step(self, state: PlantState) -> Command:
         """Line 11: clamp with f_N > |tau_t|/gamma, pivot velocity held until the bar sticks."""
         if self._escaped(state):
-            self._abort(f"the clamp lost the bar: {math.degrees(state.theta):.2f} deg, goal "
+            self._abort(Reason.CLAMP_LOST,
+                        f"the clamp lost the bar: {math.degrees(state.theta):.2f} deg, goal "
                         f"{math.degrees(self._goal.theta_goal):.2f} deg")
             return self._hold(state, Phase.ABORTED)
         if self._stuck(state):
@@ -351,10 +360,11 @@ class RegraspController:
             return self._brake_step(state)
         return self._command(0.0, self._clamp_force, Phase.CATCH)
 
-    def _brake_step(self, state: Any) -> Command:
+    def _brake_step(self, state: PlantState) -> Command:
         """Line 12: stop the arm within the deceleration limit while clamped."""
         if self._escaped(state):
-            self._abort(f"the bar slipped during the brake: {math.degrees(state.theta):.2f} deg")
+            self._abort(Reason.CLAMP_LOST,
+                        f"the bar slipped during the brake: {math.degrees(state.theta):.2f} deg")
             return self._hold(state, Phase.ABORTED)
         if abs(state.pivot_velocity) <= self.cfg.rest_velocity and self._stuck(state):
             self.phase = Phase.DONE
@@ -365,7 +375,7 @@ class RegraspController:
         a = grip.brake_acceleration(state.pivot_velocity, self._decel, self.cfg.control_period_s)
         return self._command(a, self._clamp_force, Phase.BRAKE)
 
-    def _hold(self, state: Any, phase: Phase) -> Command:
+    def _hold(self, state: PlantState, phase: Phase) -> Command:
         """IDLE/DONE/ABORTED (and IMPACT before its episode): clamp and brake the pivot."""
         v = state.pivot_velocity
         # At rest: clamp against gravity only; the residual (<= rest_velocity / period) is

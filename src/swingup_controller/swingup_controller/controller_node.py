@@ -129,11 +129,11 @@ class ControllerNode(Node):
         rec = self.controller.record
         self._pub_phase.publish(String(data=json.dumps({
             "episode": msg.episode, "step": msg.step, "phase": self._phase.name,
-            "reason": rec.reason, "catch_time": _finite(rec.catch_time),
+            "reason": rec.text, "catch_time": _finite(rec.catch_time),
             "peak_pivot_acceleration": rec.peak_pivot_acceleration})))
         text = f"episode {msg.episode} step {msg.step}: {self._phase.name}"
         if self._phase == Phase.ABORTED:
-            text += f" ({rec.reason})"
+            text += f" ({rec.text})"
         elif self._phase == Phase.DONE:
             text += (f" (catch at {rec.catch_time:.3f} s, theta {rec.theta_final:.4f} rad, "
                      f"peak |a| {rec.peak_pivot_acceleration:.1f} m/s^2)")

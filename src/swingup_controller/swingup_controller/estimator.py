@@ -54,14 +54,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Any
 
 import numpy as np
 
 from swingup_controller.algorithm import Command, RegraspController
 from swingup_controller.config import ControllerConfig
-from swingup_core.bar import BarParams, energy, wrap
+from swingup_core.bar import BarParams, wrap
 from swingup_core.friction import joint_friction, stop_reversal
+from swingup_core.plant import PlantState
 from swingup_sim.imperfections import whole_steps
 
 #: Substeps of the mean's propagation per control period (as rollout.ModelPlant).
@@ -78,26 +78,6 @@ DISTURBANCE_SETTLE_S = 0.01
 #: Measurement matrices: phi; phi and phi_dot.
 _H1 = np.array([[1.0, 0.0, 0.0]])
 _H2 = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-
-
-class Estimate:
-    """A state with theta, theta_dot, phi, phi_dot and energy replaced by the estimate.
-
-    Every other field is the measured state's (the arm's, the step, the time).
-    """
-
-    __slots__ = ("_raw", "energy", "phi", "phi_dot", "theta", "theta_dot")
-
-    def __init__(self, raw: Any, theta: float, theta_dot: float, phi: float, phi_dot: float,
-                 energy_: float) -> None:
-        self._raw = raw
-        self.theta, self.theta_dot, self.phi, self.phi_dot = theta, theta_dot, phi, phi_dot
-        self.energy = energy_
-
-    def __getattr__(self, name: str) -> Any:
-        if name == "_raw":  # not set yet (e.g. while unpickling): no recursion
-            raise AttributeError(name)
-        return getattr(self._raw, name)  # only for the fields not replaced
 
 
 class PendulumEKF:
@@ -126,7 +106,7 @@ class PendulumEKF:
     def reset_filter(self) -> None:
         """Forget everything: the next state starts the filter afresh."""
         self._key: tuple[int, int] | None = None
-        self._estimate: Estimate | None = None
+        self._estimate: PlantState | None = None
         self._cmd: tuple[float, float] | None = None
         self._pending: deque[tuple[float, float]] = deque()
         self.x = np.zeros(3)
@@ -180,9 +160,11 @@ class PendulumEKF:
 
     # -- the control-step interface ------------------------------------------------------
 
-    def estimate(self, state: Any) -> Estimate:
-        """The estimate for ``state`` (a measured ObjectState-like object); the same state
-        again (same episode and step) gives the same estimate without filtering twice."""
+    def estimate(self, state: PlantState) -> PlantState:
+        """The estimate for the measured ``state``: the same state with theta, theta_dot, phi
+        and phi_dot replaced by the filter's (the arm's fields, the step and the time are
+        the measured ones). The same state again (same episode and step) gives the same
+        estimate without filtering twice."""
         key = (int(state.episode), int(state.step))
         if key == self._key and self._estimate is not None:
             return self._estimate
@@ -207,8 +189,8 @@ class PendulumEKF:
             phi, rate = self._advance(phi, rate, d, a, force)
         phi = wrap(phi)
         self._key, self._cmd = key, None
-        self._estimate = Estimate(state, wrap(phi - state.psi), rate - psi_dot, phi, rate,
-                                  energy(self.bar, phi, rate))
+        self._estimate = state._replace(theta=wrap(phi - state.psi), theta_dot=rate - psi_dot,
+                                        phi=phi, phi_dot=rate)
         return self._estimate
 
     def record(self, pivot_acceleration: float, normal_force: float) -> None:
@@ -216,27 +198,19 @@ class PendulumEKF:
         self._cmd = (float(pivot_acceleration), float(normal_force))
 
 
-class EstimatingController:
+class EstimatingController(RegraspController):
     """A :class:`RegraspController` fed with :class:`PendulumEKF` estimates.
 
-    Same interface (``arm``, ``cancel``, ``update``, ``phase``, ``record``, ...: everything
-    but ``update`` is the wrapped controller's). ``update(state)`` filters the measured
-    state, lets Algorithm 1 answer the estimate, and remembers the command for the
-    filter's next prediction.
+    ``update(state)`` filters the measured state, lets Algorithm 1 answer the estimate, and
+    remembers the command for the filter's next prediction; the rest is Algorithm 1's.
     """
 
     def __init__(self, bar: BarParams, cfg: ControllerConfig) -> None:
-        self.controller = RegraspController(bar, cfg)
+        super().__init__(bar, cfg)
         self.filter = PendulumEKF(bar, cfg)
 
-    def __getattr__(self, name: str) -> Any:
-        if name == "controller":
-            raise AttributeError(name)
-        return getattr(self.controller, name)
-
-    def update(self, state: Any) -> Command:
-        estimate = self.filter.estimate(state)
-        cmd = self.controller.update(estimate)
+    def update(self, state: PlantState) -> Command:
+        cmd = super().update(self.filter.estimate(state))
         self.filter.record(cmd.pivot_acceleration, cmd.normal_force)
         return cmd
 
@@ -244,5 +218,5 @@ class EstimatingController:
 def make_controller(bar: BarParams, cfg: ControllerConfig) -> RegraspController:
     """The controller ``cfg.estimator`` asks for: bare ('none') or behind the EKF ('ekf')."""
     if cfg.estimator == "ekf":
-        return EstimatingController(bar, cfg)  # type: ignore[return-value]
+        return EstimatingController(bar, cfg)
     return RegraspController(bar, cfg)

@@ -44,10 +44,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.impact import impact_acceleration
+from swingup_controller.outcome import Reason
 from swingup_controller.rollout import ModelPlant, RolloutResult, run
 from swingup_core.bar import (
     BarParams,
@@ -71,9 +73,26 @@ class PitchAssessment:
     """Result of the analytic checks 1-4 for one pitch."""
 
     ok: bool
-    reason: str
+    text: str  # why, in words
     margin: float  # smallest relative margin (maximin score); -inf when not ok
     swing_up: bool
+    reason: Reason = Reason.NONE  # the first check that fails (NONE when ok)
+
+
+class PitchCheck(NamedTuple):
+    """:func:`check_pitch`'s answer: usable or not, why in words, and the refusal's code."""
+
+    ok: bool
+    text: str
+    reason: Reason  # NONE when ok
+
+
+class PitchChoice(NamedTuple):
+    """:func:`select_pitch`'s answer: the pitch (None: none usable), why, the refusal's code."""
+
+    pitch: float | None
+    text: str
+    reason: Reason  # NONE when a pitch was chosen
 
 
 def _gap(phi_o: float, phi_d: float) -> float:
@@ -95,30 +114,35 @@ def assess(theta_o: float, theta_d: float, psi: float, bar: BarParams,
     """Checks 1-4 (no rollout) with the smallest relative margin."""
     if not all(math.isfinite(v) for v in (theta_o, theta_d, psi)):
         return PitchAssessment(False, "theta_initial, theta_goal and pitch must be finite",
-                               -math.inf, False)
+                               -math.inf, False, Reason.BAD_REQUEST)
     phi_o, phi_d = wrap(theta_o + psi), wrap(theta_d + psi)
     where = (f"psi {math.degrees(wrap(psi)):.1f} deg: phi_o {math.degrees(phi_o):.1f}, "
              f"phi_d {math.degrees(phi_d):.1f} deg")
     gap = _gap(phi_o, phi_d)
     up = gap > 0.0
     if gap == 0.0 or abs(gap) < cfg.min_energy_gap:
-        return _fail(f"{where}: neither (23) nor (25) holds with the least energy gap "
-                     f"(|E_d - E_o| = {abs(gap):.3f} of 2mgl < {cfg.min_energy_gap:.3f})", up)
+        return _fail(Reason.ENERGY_GAP, f"{where}: neither (23) nor (25) holds with the least "
+                     f"energy gap (|E_d - E_o| = {abs(gap):.3f} of 2mgl < "
+                     f"{cfg.min_energy_gap:.3f})", up)
     if abs(phi_d) < cfg.lambda_rad:
         eq = "(24)" if up else "(24) (applied to swing-down too)"
-        return _fail(f"{where}: {eq} fails, goal {math.degrees(abs(phi_d)):.1f} deg from "
+        return _fail(Reason.GOAL_NEAR_UPRIGHT,
+                     f"{where}: {eq} fails, goal {math.degrees(abs(phi_d)):.1f} deg from "
                      f"upright < lambda {math.degrees(cfg.lambda_rad):.1f} deg", up)
     if not up and sign(phi_o) == sign(phi_d):
-        return _fail(f"{where}: swing-down but (26) fails, phi_o and phi_d on the same side "
+        return _fail(Reason.SAME_SIDE,
+                     f"{where}: swing-down but (26) fails, phi_o and phi_d on the same side "
                      "of the vertical", up)
     a0 = impact_acceleration(cfg.impact, phi_o, phi_d)
     breakaway = _static_ratio(bar, phi_o, a0, cfg.physical_slip)
     if breakaway < BREAKAWAY_MARGIN:
-        return _fail(f"{where}: the impact cannot break the bar free (|tau_t| is "
+        return _fail(Reason.NO_BREAKAWAY,
+                     f"{where}: the impact cannot break the bar free (|tau_t| is "
                      f"{breakaway:.2f} x the static capacity)", up)
     stick = _static_ratio(bar, phi_d, 0.0, cfg.physical_slip)
     if stick < STICK_MARGIN:
-        return _fail(f"{where}: the bar could stick short of the goal (gravity there is "
+        return _fail(Reason.WOULD_STICK,
+                     f"{where}: the bar could stick short of the goal (gravity there is "
                      f"{stick:.2f} x the static capacity < {STICK_MARGIN})", up)
     margins = (
         (abs(phi_d) - cfg.lambda_rad) / cfg.lambda_rad,
@@ -130,8 +154,8 @@ def assess(theta_o: float, theta_d: float, psi: float, bar: BarParams,
     return PitchAssessment(True, f"{where}: {kind} hold", min(margins), up)
 
 
-def _fail(reason: str, up: bool) -> PitchAssessment:
-    return PitchAssessment(False, reason, -math.inf, up)
+def _fail(reason: Reason, text: str, up: bool) -> PitchAssessment:
+    return PitchAssessment(False, text, -math.inf, up, reason)
 
 
 Reach = tuple[float, float]
@@ -155,23 +179,24 @@ def rollout(theta_o: float, theta_d: float, psi: float, bar: BarParams,
     return run(controller, plant, goal, cfg.timeout_s + cfg.settle_timeout_s, reach=reach)
 
 
-def _rollout_verdict(result: RolloutResult, reach: Reach) -> tuple[bool, str, float]:
-    """(ok, reason, reach margin) of a rollout."""
+def _rollout_verdict(result: RolloutResult, reach: Reach) -> tuple[Reason, str, float]:
+    """(refusal code, NONE if it passes; why; reach margin) of a rollout."""
     lo, hi = result.pivot_excursion
     if lo < reach[0] or hi > reach[1]:
-        return False, (f"expected pivot excursion {lo:+.3f}..{hi:+.3f} m exceeds the reach "
-                       f"{reach[0]:+.3f}..{reach[1]:+.3f} m"), -math.inf
+        return Reason.TRAVEL, (f"expected pivot excursion {lo:+.3f}..{hi:+.3f} m exceeds the "
+                               f"reach {reach[0]:+.3f}..{reach[1]:+.3f} m"), -math.inf
     if result.phase != Phase.DONE:
-        return False, f"the model rollout does not finish: {result.reason}", -math.inf
+        return (Reason.ROLLOUT_FAILS, f"the model rollout does not finish: {result.text}",
+                -math.inf)
     margin = min((lo - reach[0]) / -reach[0] if reach[0] < 0.0 else 1.0,
                  (reach[1] - hi) / reach[1] if reach[1] > 0.0 else 1.0)
-    return True, (f"model: catch at {result.catch_time:.3f} s, pivot excursion "
-                  f"{lo:+.3f}..{hi:+.3f} m"), margin
+    return Reason.NONE, (f"model: catch at {result.catch_time:.3f} s, pivot excursion "
+                         f"{lo:+.3f}..{hi:+.3f} m"), margin
 
 
 def check_pitch(theta_o: float, theta_d: float, psi: float, bar: BarParams | None = None,
                 cfg: ControllerConfig | None = None, rollout_check: bool = True,
-                reach: Reach | None = None) -> tuple[bool, str]:
+                reach: Reach | None = None) -> PitchCheck:
     """Whether ``psi`` (rad) is usable for theta_o -> theta_d (rad), and why (checks 1-5).
 
     ``reach``: the (lowest, highest) pivot x - x_0 (m) the arm allows from where the
@@ -182,10 +207,10 @@ def check_pitch(theta_o: float, theta_d: float, psi: float, bar: BarParams | Non
     reach = reach or default_reach(cfg)
     verdict = assess(theta_o, theta_d, psi, bar, cfg)
     if not verdict.ok or not rollout_check:
-        return verdict.ok, verdict.reason
+        return PitchCheck(verdict.ok, verdict.text, verdict.reason)
     result = rollout(theta_o, theta_d, psi, bar, cfg, reach=reach)
-    ok, why, _ = _rollout_verdict(result, reach)
-    return ok, f"{verdict.reason}; {why}"
+    reason, why, _ = _rollout_verdict(result, reach)
+    return PitchCheck(reason == Reason.NONE, f"{verdict.text}; {why}", reason)
 
 
 def candidates(step: float) -> list[float]:
@@ -196,7 +221,7 @@ def candidates(step: float) -> list[float]:
 
 def select_pitch(theta_o: float, theta_d: float, bar: BarParams | None = None,
                  cfg: ControllerConfig | None = None, reach: Reach | None = None
-                 ) -> tuple[float | None, str]:
+                 ) -> PitchChoice:
     """A pitch (rad) for theta_o -> theta_d by the maximin criterion, or None and why.
 
     ``reach`` as for :func:`check_pitch`.
@@ -206,26 +231,30 @@ def select_pitch(theta_o: float, theta_d: float, bar: BarParams | None = None,
     reach = reach or default_reach(cfg)
     ranked = _ranked(theta_o, theta_d, bar, cfg)
     if not ranked:
-        return None, _no_candidate_reason(theta_o, theta_d, bar, cfg)
+        return PitchChoice(None, *_no_candidate_reason(theta_o, theta_d, bar, cfg))
     best: tuple[float, float, str] | None = None
-    failures: list[str] = []
+    failures: list[tuple[Reason, str]] = []
     passed = 0
     for verdict, psi in ranked[: cfg.pitch_rollouts]:
         result = rollout(theta_o, theta_d, psi, bar, cfg, reach=reach)
-        ok, why, reach_margin = _rollout_verdict(result, reach)
-        if not ok:
-            failures.append(f"psi {math.degrees(psi):.1f} deg: {why}")
+        reason, why, reach_margin = _rollout_verdict(result, reach)
+        if reason != Reason.NONE:
+            failures.append((reason, f"psi {math.degrees(psi):.1f} deg: {why}"))
             continue
         score = min(verdict.margin, reach_margin)
         if best is None or score > best[0]:
-            best = (score, psi, f"{verdict.reason}; {why}; smallest margin {score:.2f}")
+            best = (score, psi, f"{verdict.text}; {why}; smallest margin {score:.2f}")
         passed += 1
         if passed >= ACCEPTED_ROLLOUTS:
             break
     if best is None:
-        return None, (f"no pitch: {len(ranked)} pass (23)-(26) and the margins, but the "
-                      f"{len(failures)} tried fail in the model: " + "; ".join(failures[:3]))
-    return best[1], best[2]
+        shown = failures[:3]
+        # The arm's reach if that is what stopped a candidate shown, else no usable pitch.
+        reason = Reason.TRAVEL if Reason.TRAVEL in [r for r, _ in shown] else Reason.NO_PITCH
+        return PitchChoice(None, f"no pitch: {len(ranked)} pass (23)-(26) and the margins, but "
+                           f"the {len(failures)} tried fail in the model: "
+                           + "; ".join(why for _, why in shown), reason)
+    return PitchChoice(best[1], best[2], Reason.NONE)
 
 
 def _ranked(theta_o: float, theta_d: float, bar: BarParams, cfg: ControllerConfig
@@ -241,16 +270,18 @@ def _ranked(theta_o: float, theta_d: float, bar: BarParams, cfg: ControllerConfi
 
 
 def _no_candidate_reason(theta_o: float, theta_d: float, bar: BarParams,
-                         cfg: ControllerConfig) -> str:
-    """Why no grid pitch passes: the most frequent first-failing check."""
+                         cfg: ControllerConfig) -> tuple[str, Reason]:
+    """Why no grid pitch passes (the most frequent first-failing check), and the code."""
     if not (math.isfinite(theta_o) and math.isfinite(theta_d)):
-        return "theta_initial and theta_goal must be finite"
+        return "theta_initial and theta_goal must be finite", Reason.BAD_REQUEST
     if abs(wrap(theta_d - theta_o)) < 1e-9:
-        return "no pitch: the goal equals the initial angle, there is nothing to regrasp"
+        return ("no pitch: the goal equals the initial angle, there is nothing to regrasp",
+                Reason.NOTHING_TO_REGRASP)
     counts: dict[str, int] = {}
     for psi in candidates(cfg.pitch_step_rad):
-        reason = assess(theta_o, theta_d, psi, bar, cfg).reason.split(": ", 2)[-1]
+        reason = assess(theta_o, theta_d, psi, bar, cfg).text.split(": ", 2)[-1]
         key = reason.split(",")[0].split("(|")[0].strip()
         counts[key] = counts.get(key, 0) + 1
     summary = "; ".join(f"{n} x {k}" for k, n in sorted(counts.items(), key=lambda kv: -kv[1]))
-    return f"no pitch on the {math.degrees(cfg.pitch_step_rad):.1f} deg grid passes: {summary}"
+    return (f"no pitch on the {math.degrees(cfg.pitch_step_rad):.1f} deg grid passes: "
+            f"{summary}", Reason.NO_PITCH)

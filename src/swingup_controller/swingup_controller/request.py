@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from swingup_controller.config import ControllerConfig
+from swingup_controller.outcome import Reason
 from swingup_controller.pitch import check_pitch, rollout, select_pitch
 from swingup_core.bar import BarParams
 
@@ -30,7 +31,12 @@ PLACEMENT_MARGIN_M = 0.01
 
 
 class RequestError(ValueError):
-    """A request that cannot be run; the message is the reason given to the caller."""
+    """A request that cannot be run; the message is the reason given to the caller, and
+    ``reason`` its code (classify by the code, never by the words)."""
+
+    def __init__(self, text: str, reason: Reason = Reason.BAD_REQUEST) -> None:
+        super().__init__(text)
+        self.reason = reason
 
 
 @dataclass(frozen=True)
@@ -119,7 +125,7 @@ def _place(theta_o: float, theta_d: float, psi: float, bar: BarParams,
     need, room = hi - lo, x_max - x_min
     if need > room:
         raise RequestError(f"the swing needs {need:.3f} m of horizontal pivot travel; at "
-                           f"pitch {_deg(psi)} the arm has {room:.3f} m")
+                           f"pitch {_deg(psi)} the arm has {room:.3f} m", Reason.TRAVEL)
     return x_min - lo + 0.5 * (room - need)
 
 
@@ -131,14 +137,14 @@ def _tuned(cfg: ControllerConfig, gain: float, impact: float, tolerance: float,
 def _pitch(theta_o: float, theta_d: float, pitch: float, bar: BarParams,
            cfg: ControllerConfig, reach: tuple[float, float] | None) -> tuple[float, str]:
     if math.isnan(pitch):
-        psi, reason = select_pitch(theta_o, theta_d, bar, cfg, reach=reach)
+        psi, reason, code = select_pitch(theta_o, theta_d, bar, cfg, reach=reach)
         if psi is None:
             raise RequestError(f"no usable pitch for {_deg(theta_o)} -> {_deg(theta_d)}: "
-                               f"{reason}")
+                               f"{reason}", code)
         return psi, f"chosen automatically: {reason}"
     psi = pitch
-    ok, reason = check_pitch(theta_o, theta_d, psi, bar, cfg, reach=reach)
+    ok, reason, code = check_pitch(theta_o, theta_d, psi, bar, cfg, reach=reach)
     if not ok:
         raise RequestError(f"pitch {_deg(psi)} cannot regrasp {_deg(theta_o)} -> "
-                           f"{_deg(theta_d)}: {reason}")
+                           f"{_deg(theta_d)}: {reason}", code)
     return psi, reason

@@ -16,11 +16,15 @@ still works: kinetic friction acts only under a clamp-level force, at least m g 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, Protocol
 
-from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
+from swingup_controller.algorithm import Command, Phase, RegraspController, RegraspGoal
+from swingup_controller.outcome import Reason
 from swingup_core.bar import BarParams, drive_torque, energy, wrap
 from swingup_core.friction import Contact, joint_friction, stop_reversal
+from swingup_core.plant import PlantState
 
 
 @dataclass
@@ -36,13 +40,28 @@ class ModelState:
     phi_dot: float = 0.0
     psi: float = 0.0
     energy: float = 0.0
-    contact: int = Contact.STICK
+    contact: Contact = Contact.STICK
     normal_force: float = 0.0
     pivot_position: float = 0.0
     pivot_velocity: float = 0.0
     pivot_acceleration: float = 0.0
     linear_slip: bool = False
     linear_slip_count: int = 0
+
+    def plant_state(self) -> PlantState:
+        """What Algorithm 1 reads of this state (the adapter to the controller's type)."""
+        return PlantState(self.episode, self.step, self.t, self.theta, self.theta_dot,
+                          self.phi, self.phi_dot, self.psi, self.pivot_velocity,
+                          self.contact, self.linear_slip)
+
+
+class Plant(Protocol):
+    """What :func:`run` steps: this model, the simulator or the imperfect plant."""
+
+    @property
+    def state(self) -> Any: ...  # with plant_state() -> PlantState and pivot_position
+
+    def step(self, pivot_acceleration: float, normal_force: float) -> Any: ...
 
 
 class ModelPlant:
@@ -84,7 +103,7 @@ class ModelPlant:
             t=s.t + self.period, step=s.step + 1, episode=s.episode,
             theta=wrap(phi - s.psi), theta_dot=phi_dot, phi=phi, phi_dot=phi_dot,
             psi=s.psi, energy=energy(self.bar, phi, phi_dot),
-            contact=int(self._contact), normal_force=normal_force,
+            contact=self._contact, normal_force=normal_force,
             pivot_position=x, pivot_velocity=v, pivot_acceleration=pivot_acceleration)
         return self.state
 
@@ -103,7 +122,8 @@ class RolloutResult:
     """The outcome of one closed-loop run."""
 
     phase: Phase
-    reason: str
+    reason: Reason  # why it did not finish (NONE when DONE): classify by this
+    text: str  # the same in words ("done" when DONE)
     catch_time: float
     theta_final: float
     theta_dot_final: float
@@ -112,8 +132,9 @@ class RolloutResult:
     steps: int
 
 
-def run(controller: RegraspController, plant, goal: RegraspGoal | None, max_time: float,
-        observer=None, reach: tuple[float, float] = (-math.inf, math.inf)) -> RolloutResult:
+def run(controller: RegraspController, plant: Plant, goal: RegraspGoal | None,
+        max_time: float, observer: Callable[[Any, Command], None] | None = None,
+        reach: tuple[float, float] = (-math.inf, math.inf)) -> RolloutResult:
     """Arm ``controller`` and step ``plant`` in lockstep until DONE, ABORTED or ``max_time``.
 
     ``plant`` is anything with ``state`` and ``step(a, f_N)`` (this model or the simulator),
@@ -131,7 +152,7 @@ def run(controller: RegraspController, plant, goal: RegraspGoal | None, max_time
     limit = round(max_time / controller.cfg.control_period_s)
     while n < limit:
         state = plant.state
-        cmd = controller.update(state)
+        cmd = controller.update(state.plant_state())
         if observer is not None:
             observer(state, cmd)
         if cmd.phase in (Phase.DONE, Phase.ABORTED):
@@ -144,11 +165,14 @@ def run(controller: RegraspController, plant, goal: RegraspGoal | None, max_time
             break
     rec = controller.record
     phase = controller.phase
-    reason = rec.reason if phase != Phase.DONE else "done"
+    reason, text = (rec.reason, rec.text) if phase != Phase.DONE else (Reason.NONE, "done")
     if phase not in (Phase.DONE, Phase.ABORTED):
-        reason = f"not finished within {max_time:.3f} s (phase {phase.name})"
+        # Cut by max_time: counted as no catch, whatever the phase (as the studies did).
+        reason, text = Reason.NO_CATCH, f"not finished within {max_time:.3f} s (phase {phase.name})"
         if x_min - x0 < reach[0] or x_max - x0 > reach[1]:
-            reason = (f"the pivot left {reach[0]:+.3f}..{reach[1]:+.3f} m around its start "
-                      f"(phase {phase.name})")
-    return RolloutResult(phase, reason, rec.catch_time, rec.theta_final, rec.theta_dot_final,
-                         (x_min - x0, x_max - x0), rec.peak_pivot_acceleration, n)
+            reason = Reason.WORKSPACE
+            text = (f"the pivot left {reach[0]:+.3f}..{reach[1]:+.3f} m around its start "
+                    f"(phase {phase.name})")
+    return RolloutResult(phase, reason, text, rec.catch_time, rec.theta_final,
+                         rec.theta_dot_final, (x_min - x0, x_max - x0),
+                         rec.peak_pivot_acceleration, n)

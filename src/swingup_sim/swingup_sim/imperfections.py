@@ -23,7 +23,7 @@ these assumptions can be broken here, one parameter each, all off by default:
 ``step(a, f_N)`` applies the actuation imperfections to the commands and its ``state`` is
 the *measured* copy of the simulator's state (noisy, delayed bar; the arm's own fields, the
 step, episode and time are current, as the arm's encoders and the lockstep protocol are).
-Everything else (``safe_stop``, ``stats``, ``arm``, ...) is the simulator's.
+``safe_stop``, ``stats``, ``arm``, ... are the simulator's, passed on one by one.
 """
 
 from __future__ import annotations
@@ -253,8 +253,9 @@ class ImperfectPlant:
     simulator steps. ``state`` (and what ``reset``/``step`` return) is the measured copy
     (:func:`measured`): the bar ``latency_s`` late plus noise. ``true_state`` is the
     simulator's own. The mismatch fields are the controller's business
-    (:meth:`Imperfections.controller_bar`) and are ignored here. Other attributes are the
-    simulator's (``safe_stop``, ``at_rest``, ``stats``, ``arm``, ``travel_limits``, ...).
+    (:meth:`Imperfections.controller_bar`) and are ignored here. ``safe_stop``,
+    ``safe_stopping``, ``at_rest``, ``stats``, ``arm``, ``bar``, ``cfg`` and
+    ``travel_limits`` are the simulator's, each passed on explicitly.
     """
 
     def __init__(self, sim: Any, imperfections: Imperfections) -> None:
@@ -269,11 +270,6 @@ class ImperfectPlant:
         self._state: Any = None
         self._resets = 0  # the noise of the k-th reset is drawn from (seed, k)
 
-    def __getattr__(self, name: str) -> Any:
-        if name == "sim":  # not set yet: no recursion
-            raise AttributeError(name)
-        return getattr(self.sim, name)  # only called for what this class does not define
-
     @property
     def state(self) -> Any:
         """The measured state after the last reset or step."""
@@ -286,9 +282,38 @@ class ImperfectPlant:
         """The simulator's own state (what really happened)."""
         return self.sim.state
 
+    # The simulator's own, named one by one (no attribute forwarding): what the node and
+    # the studies use of a plant besides reset, step and state.
     @property
     def at_rest(self) -> bool:
         return self.sim.at_rest
+
+    @property
+    def safe_stopping(self) -> bool:
+        return self.sim.safe_stopping
+
+    def safe_stop(self) -> Any:
+        return self.sim.safe_stop()
+
+    @property
+    def arm(self) -> Any:
+        return self.sim.arm
+
+    @property
+    def bar(self) -> BarParams:
+        return self.sim.bar
+
+    @property
+    def cfg(self) -> Any:
+        return self.sim.cfg
+
+    @property
+    def stats(self) -> Any:
+        return self.sim.stats
+
+    @property
+    def travel_limits(self) -> tuple[float, float]:
+        return self.sim.travel_limits
 
     def reset(self, theta_initial: float, pitch: float, theta_goal: float = math.nan,
               pivot_x: float = math.nan) -> Any:

@@ -92,6 +92,7 @@ from swingup_core.friction import (
     stop_at_zero,
 )
 from swingup_core.params import doc, require_non_negative, require_positive
+from swingup_core.plant import PlantState
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Velocity (m/s, rad/s) below which the arm and the bar count as at rest.
@@ -207,6 +208,12 @@ class SimState:
     joint_efforts: tuple[float, ...] = ()  # N m: arm torques, then the bar friction torque
     pivot_height: float = 0.0  # m, world z
     safe_stop: bool = False
+
+    def plant_state(self) -> PlantState:
+        """What Algorithm 1 reads of this state (the adapter to the controller's type)."""
+        return PlantState(self.episode, self.step, self.t, self.theta, self.theta_dot,
+                          self.phi, self.phi_dot, self.psi, self.pivot_velocity, self.contact,
+                          self.linear_slip)
 
 
 @dataclass(frozen=True)

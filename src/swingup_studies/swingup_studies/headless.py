@@ -260,7 +260,7 @@ def run_regrasp(
         ctrl_cfg.timeout_s + ctrl_cfg.settle_timeout_s + EXTRA_TIME_S)
     try:
         result = run(controller, plant, goal, limit, observer=watch)
-        phase, reason = result.phase, result.reason
+        phase, reason = result.phase, result.text
     except WorkspaceError as exc:
         phase, reason = Phase.ABORTED, f"workspace: {exc}"
     true = sim.state
