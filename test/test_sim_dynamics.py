@@ -1,7 +1,7 @@
 """The arm + bar dynamics of simulator.py against the paper's bar model (eqs. 3, 12).
 
 Done-when: with friction off and the pivot still, eq. (12)'s energy is conserved within
-1e-6 relative over 2 s and the small-oscillation period is within 0.5 % of
+1e-6 relative over 2 s and the small-oscillation period is within 0.1 % of
 2 pi sqrt((I + m l^2) / (m g l)); for a prescribed pivot acceleration phi(t) of the full
 model matches an independent integration of eq. (3) within 0.05 deg over 0.5 s; the arm
 realises a 100 m/s^2 acceleration profile with RMS error < 1 % of the peak and pitch drift
@@ -76,7 +76,9 @@ def test_small_oscillation_period() -> None:
     error = abs(period - expected) / expected
     print(f"small-oscillation period {period:.6f} s, expected {expected:.6f} s, error {error:.2e}")
     assert len(crossings) >= 4
-    assert error < 0.005
+    # 1e-3: 13x the measured 7.6e-5, and below what a 1 % error in l (4.3e-3) or g (5e-3)
+    # makes of the period.
+    assert error < 1e-3
 
 
 def _eq3_reference(phi0: float, accel: list[float], dt: float, kinetic: float) -> np.ndarray:
@@ -140,24 +142,32 @@ def test_arm_tracks_a_100_m_s2_profile_without_pitch_drift() -> None:
 
 
 def test_drive_torque_is_the_bar_row_of_the_full_model() -> None:
-    """The simulator's bar row (module doc) against RNEA on the full Pinocchio model."""
+    """The simulator's own substep: its drive torque tau_t (module doc) at random states and
+    commands against the bar row of RNEA on the full Pinocchio model, at the arm
+    accelerations the substep itself computed (so a sign slip in the hot path fails here)."""
     sim = _sim()
-    model, data, fid = sim.arm.model, sim.arm.model.createData(), sim.arm.pivot_frame
+    sim.reset(math.radians(80.0), PITCH)
+    model, data = sim.arm.model, sim.arm.model.createData()
     rng = np.random.default_rng(3)
-    frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    home = sim._q.copy()  # a reachable arm pose (the reset's): random states around it
     for _ in range(50):
-        q = rng.uniform(-3.0, 3.0, 4)
+        q = np.append(home[:3] + rng.uniform(-0.3, 0.3, 3), rng.uniform(-3.0, 3.0))
         v = rng.uniform(-3.0, 3.0, 4)
-        qdd = np.append(rng.uniform(-50.0, 50.0, 3), 0.0)
+        sim._q, sim._v = q.copy(), v.copy()
+        sim._substep(float(rng.uniform(-50.0, 50.0)), float(rng.uniform(0.0, 5.0)))
+        qdd = sim._qdd.copy()
+        qdd[3] = 0.0  # the torque that holds the bar still relative to the jaws: -tau_t
         tau = pin.rnea(model, data, q, v, qdd)
-        pin.forwardKinematics(model, data, q, v, qdd)
-        acc = pin.getFrameClassicalAcceleration(model, data, fid, frame)
-        rot = pin.updateFramePlacement(model, data, fid).rotation
-        psi = math.atan2(rot[0, 2], rot[2, 2])
-        phi = psi + q[3]
+        assert -tau[3] == pytest.approx(sim._tau_t, rel=1e-9, abs=1e-12)
+        # ... and the formula of the module doc at the realised pivot motion.
+        pin.forwardKinematics(model, data, q, v, sim._qdd)
+        acc = pin.getFrameClassicalAcceleration(model, data, sim.arm.pivot_frame,
+                                                pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        rot = pin.updateFramePlacement(model, data, sim.arm.pivot_frame).rotation
+        phi = math.atan2(rot[0, 2], rot[2, 2]) + q[3]
         ax, az, psi_dd = acc.linear[0], acc.linear[2], acc.angular[1]
         tau_t = M * L * (math.sin(phi) * (G + az) - math.cos(phi) * ax) - I_P * psi_dd
-        assert -tau[3] == pytest.approx(tau_t, rel=1e-9, abs=1e-12)
+        assert sim._tau_t == pytest.approx(tau_t, rel=1e-9, abs=1e-12)
 
 
 def test_linear_slip_physical_and_paper_reaction() -> None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -15,6 +16,7 @@ from hypothesis import strategies as st
 
 from swingup_core.bar import BarParams, drive_torque
 from swingup_core.friction import Contact, joint_friction, stop_at_zero, stop_reversal
+from swingup_sim import simulator
 from swingup_sim.simulator import SimConfig, Simulator
 
 BAR = BarParams()
@@ -44,6 +46,9 @@ def test_friction_is_dissipative_at_both_ends_of_a_step(
         assert abs(end) <= abs(tau_t) / BAR.pivot_inertia * dt  # no more than the drive gives
     else:
         assert tau * end <= 0.0
+    # The hold, both ways: held exactly when in the band and within the static capacity.
+    holdable = abs(tau_t) <= 2.0 * BAR.gamma * normal_force * (1.0 + 1e-12)
+    assert (contact != Contact.SLIP) == (abs(theta_dot) <= EPS and holdable)
     if contact == Contact.SLIP:
         assert abs(tau) == pytest.approx(2.0 * BAR.nu * normal_force)
         assert start == theta_dot  # slipping keeps its velocity
@@ -97,6 +102,24 @@ class _CheckedSimulator(Simulator):
         self.substep_products.append(self._tau_f * float(self._v[3]))
 
 
+class _AbaSpy:
+    """Stands in for ``pinocchio`` inside simulator.py and records, at every forward-dynamics
+    call, tau[3] * v[3]: the bar joint's friction torque that ABA integrates times the
+    relative velocity it acts on, i.e. what drives the step (the reported torque is the one
+    after stop_at_zero, which may have replaced it)."""
+
+    def __init__(self, real: Any) -> None:
+        self._real = real
+        self.products: list[float] = []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._real, name)
+
+    def aba(self, model: Any, data: Any, q: Any, v: Any, tau: Any) -> Any:
+        self.products.append(float(tau[3]) * float(v[3]))
+        return self._real.aba(model, data, q, v, tau)
+
+
 @functools.cache
 def _checked_sim() -> _CheckedSimulator:
     sim = _CheckedSimulator(BAR, SimConfig())
@@ -118,15 +141,53 @@ def test_simulated_friction_never_drives_the_bar(theta0, pitch, commands) -> Non
     sim = _checked_sim()
     sim.substep_products.clear()
     sim.reset(theta0, pitch)
-    for a, f_n in commands:
-        state = sim.step(a, f_n)
-        assert state.friction_torque * state.theta_dot <= 0.0
-        if state.contact != Contact.SLIP:
-            assert state.theta_dot == 0.0
-            assert abs(state.friction_torque) <= 2.0 * BAR.gamma * state.normal_force * (1 + 1e-12)
-        else:
-            assert abs(state.friction_torque) == pytest.approx(2.0 * BAR.nu * state.normal_force)
+    spy = _AbaSpy(simulator.pin)
+    simulator.pin = spy
+    try:
+        for a, f_n in commands:
+            state = sim.step(a, f_n)
+            assert state.friction_torque * state.theta_dot <= 0.0
+            if state.contact != Contact.SLIP:
+                assert state.theta_dot == 0.0
+                capacity = 2.0 * BAR.gamma * state.normal_force * (1 + 1e-12)
+                assert abs(state.friction_torque) <= capacity
+            else:
+                kinetic = 2.0 * BAR.nu * state.normal_force
+                assert abs(state.friction_torque) == pytest.approx(kinetic)
+    finally:
+        simulator.pin = spy._real
     assert max(sim.substep_products) <= 0.0
+    assert len(spy.products) == len(commands) * sim.cfg.substeps
+    assert max(spy.products) <= 0.0  # the torque that drove each substep was dissipative
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    theta0=finite(-math.pi, math.pi),
+    pitch=finite(-math.pi, math.pi),
+    forces=st.lists(st.one_of(finite(0.0, 3.0), st.just(0.0)), min_size=1, max_size=30),
+)
+def test_the_bars_energy_never_rises_on_a_still_pivot(theta0, pitch, forces) -> None:
+    """Friction on, the pivot still (a = 0): eq. (12)'s energy, written out here, never
+    rises from one step to the next by more than the integrator's ripple (the
+    frictionless drift is < 1e-6 of 2 m g l over 2 s), whatever the jaws press. Each
+    force is held for 10 steps; starting from rest the bar slips where gravity beats the
+    grip, swings, and is caught or not."""
+    sim = _checked_sim()
+    state = sim.reset(theta0, pitch)
+    i_p = BAR.inertia_com + BAR.mass * BAR.com_offset**2
+    mgl = BAR.mass * BAR.gravity * BAR.com_offset
+
+    def energy(s) -> float:
+        return 0.5 * i_p * s.phi_dot**2 + mgl * (math.cos(s.phi) + 1.0)
+
+    lowest = energy(state)
+    for f_n in forces:
+        for _ in range(10):
+            state = sim.step(0.0, f_n)
+            e = energy(state)
+            assert e <= lowest + 1e-7 * 2.0 * mgl, (e - lowest, state.step)
+            lowest = min(lowest, e)
 
 
 HOLD_CASES = [(80.0, 130.0), (-80.0, 130.0), (30.0, -100.0), (-150.0, 20.0)]
