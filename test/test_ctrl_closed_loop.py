@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import statistics
 
 import pytest
 
@@ -183,7 +184,8 @@ def test_the_swing_grip_holds_at_the_slip_bound(margin, slips):
     the plant's mu halved, ``grip_margin`` is the margin against linear slip itself. The
     loop runs at the simulator's substep (10 kHz), so the force is sized at the state where
     the reaction is checked (the in-period excursion at 1 ms is up to 20 %): 2 % above the
-    bound holds the bar through impact and swing to DONE, 2 % below loses it at once. The
+    bound holds the bar through impact and swing to DONE, at the bound for most of the swing,
+    2 % below loses it at once. The
     paper's cases at the default margins peak at 0.61 of the capacity, too far from the
     bound to notice a term of eq. (9) missing (issue 18).
     """
@@ -210,4 +212,8 @@ def test_the_swing_grip_holds_at_the_slip_bound(margin, slips):
     else:
         assert result.phase == Phase.DONE, result.text
         assert sim.state.linear_slip_count == 0
-        assert 0.97 < max(use) <= 1.0  # it did run at the bound
+        assert 0.97 < max(use) <= 1.0  # it did run at the bound ...
+        # ... most of the swing (outside the terminal bleed, which presses harder): a grip
+        # sized too high (e.g. eq. 9 without its phi_ddot term, which nearly cancels the
+        # tangential pull of the pivot and of gravity) runs far below it and fails here.
+        assert statistics.median(use) * margin == pytest.approx(1.0, abs=0.01)
