@@ -55,10 +55,10 @@ def test_grid_with_automatic_pitch():
     assert len(pairs) >= 50
     accepted, rejected, failures, errors = 0, 0, [], []
     for a, b in pairs:
-        psi, reason = select_pitch(D(a), D(b), BAR, CFG)
+        psi, reason, code = select_pitch(D(a), D(b), BAR, CFG)
         if psi is None:
             rejected += 1
-            assert reason.strip(), (a, b)
+            assert reason.strip() and code.is_refusal, (a, b, code)
             continue
         accepted += 1
         problem = _regrasp(sim, D(a), D(b), psi)
