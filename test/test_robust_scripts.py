@@ -66,7 +66,7 @@ def test_a_quick_sweep_writes_its_csv_and_png(tmp_path):
     rows = _rows(tmp_path / "sweep.csv")
     assert len(rows) == 16
     assert {r["outcome"] for r in rows} <= set(OUTCOMES)
-    assert sum(r["outcome"] == "success" for r in rows) >= 8
+    assert sum(r["outcome"] == "success" for r in rows) == 12  # every pair off the diagonal
     assert sum(r["kind"] == "nothing to regrasp" for r in rows) == 4  # the diagonal
     assert (tmp_path / "sweep.png").read_bytes()[:8] == PNG_MAGIC
     assert "16 pairs" in done.stderr and "sweep [" in done.stderr
@@ -82,7 +82,23 @@ def test_a_quick_robustness_run_writes_its_csvs_and_png(tmp_path):
     assert {(r["study"], r["estimator"]) for r in summary} == {
         (s, e) for s in ("latency", "mass", "torque_limit") for e in ("none", "ekf")}
     for row in summary:
-        assert 0.0 <= float(row["success_share"]) <= 1.0
+        assert float(row["success_share"]) == int(row["success"]) / int(row["runs"])
+    shares = {(r["study"], int(r["level_index"]), r["estimator"]): float(r["success_share"])
+              for r in summary}
+    assert shares == {  # seeded and deterministic: the figures themselves
+        ("latency", 0, "none"): 1.0,
+        ("latency", 0, "ekf"): 1.0,
+        ("latency", 1, "none"): 0.0,
+        ("latency", 1, "ekf"): 0.5,
+        ("mass", 0, "none"): 1.0,
+        ("mass", 0, "ekf"): 1.0,
+        ("mass", 1, "none"): 0.0,
+        ("mass", 1, "ekf"): 0.0,
+        ("torque_limit", 0, "none"): 1.0,
+        ("torque_limit", 0, "ekf"): 1.0,
+        ("torque_limit", 1, "none"): 0.0,
+        ("torque_limit", 1, "ekf"): 0.0,
+    }
     limits = _rows(tmp_path / "robustness_thresholds.csv")
     assert len(limits) == 6 and all(r["summary"] for r in limits)
     assert (tmp_path / "robustness.png").read_bytes()[:8] == PNG_MAGIC
