@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import statistics
 
 import pytest
 
@@ -19,9 +20,10 @@ from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.grip import swing_force
 from swingup_controller.impact import goal_direction, impact_acceleration, paper_direction
+from swingup_controller.outcome import Reason
 from swingup_controller.rollout import ModelPlant, run
 from swingup_core import arm as arm_model
-from swingup_core.bar import BarParams, energy, goal_energy, wrap_angle
+from swingup_core.bar import BarParams, energy, goal_energy, wrap
 from swingup_sim.simulator import SimConfig, Simulator
 
 BAR = BarParams()
@@ -54,7 +56,7 @@ def _run(case, friction: bool, cfg: ControllerConfig, observer=None):
 
 
 def _report(name, result, sim):
-    print(f"\n{name}: {result.phase.name} ({result.reason}), catch {result.catch_time:.3f} s, "
+    print(f"\n{name}: {result.phase.name} ({result.text}), catch {result.catch_time:.3f} s, "
           f"theta_final {math.degrees(sim.state.theta):.3f} deg, theta_dot "
           f"{sim.state.theta_dot:.4f} rad/s, peak |a| {result.peak_pivot_acceleration:.1f} "
           f"m/s^2, pivot {result.pivot_excursion[0]:+.3f}..{result.pivot_excursion[1]:+.3f} m, "
@@ -88,7 +90,7 @@ def test_friction_off_model_plant_done(case):
     plant.reset(theta_o, PSI, theta_d)
     result = run(RegraspController(BAR, PAPER), plant, RegraspGoal(1, theta_d, PSI), 4.0)
     assert result.phase == Phase.DONE
-    assert abs(wrap_angle(result.theta_final - theta_d)) <= D(0.5)
+    assert abs(wrap(result.theta_final - theta_d)) <= D(0.5)
 
 
 @pytest.mark.parametrize("case", [CASE_1, CASE_2], ids=["case1", "case2"])
@@ -96,8 +98,8 @@ def test_friction_on_both_cases_succeed(case):
     """Friction on (eq. 7), default compensated law: DONE within 0.5 deg and 0.05 rad/s."""
     result, sim, _ = _run(case, True, CFG)
     _report(f"friction on, {'case 1' if case is CASE_1 else 'case 2'}", result, sim)
-    assert result.phase == Phase.DONE, result.reason
-    assert abs(wrap_angle(sim.state.theta - case[1])) <= D(0.5)
+    assert result.phase == Phase.DONE, result.text
+    assert abs(wrap(sim.state.theta - case[1])) <= D(0.5)
     assert abs(sim.state.theta_dot) <= 0.05
     assert sim.state.linear_slip_count == 0
     assert abs(result.catch_time - PAPER_CATCH_S) <= 0.1 * PAPER_CATCH_S or case is CASE_2
@@ -112,7 +114,7 @@ def test_bare_law_stalls_with_friction(case):
     theta_o, theta_d, _ = case
     plant = ModelPlant(BAR, friction=True)
     plant.reset(theta_o, PSI, theta_d)
-    e_d = goal_energy(BAR, wrap_angle(theta_d + PSI))
+    e_d = goal_energy(BAR, wrap(theta_d + PSI))
     deficits = []
 
     def watch(state, cmd):
@@ -120,9 +122,9 @@ def test_bare_law_stalls_with_friction(case):
             deficits.append(energy(BAR, state.phi, state.phi_dot) - e_d)
 
     bare = run(RegraspController(BAR, PAPER), plant, RegraspGoal(1, theta_d, PSI), 3.5, watch)
-    print(f"\nbare law, friction on: {bare.phase.name} ({bare.reason}); E - E_d after 1 s "
+    print(f"\nbare law, friction on: {bare.phase.name} ({bare.text}); E - E_d after 1 s "
           f"{min(deficits):.2e}..{max(deficits):.2e} J")
-    assert bare.phase == Phase.ABORTED and "timeout" in bare.reason
+    assert bare.phase == Phase.ABORTED and bare.reason == Reason.NO_CATCH
     assert max(deficits) < 0.0  # short of the goal's energy all along
 
 
@@ -134,7 +136,7 @@ def test_lyapunov_never_rises_during_swing(case):
     and second-order terms; the tolerance is 1e-5 of V at the start of the swing.
     """
     theta_d = case[1]
-    e_d = goal_energy(BAR, wrap_angle(theta_d + PSI))
+    e_d = goal_energy(BAR, wrap(theta_d + PSI))
     values = []
 
     def watch(state, cmd):
@@ -155,7 +157,7 @@ def test_impact_moves_the_bar_toward_the_goal(case):
     """In the simulator, the kick of eq. (20) with our g adds phi_dot in the goal direction;
     in case 1 the paper's printed sign leaves the bar stuck in the jaws."""
     theta_o, theta_d, end = case
-    phi_o, phi_d = wrap_angle(theta_o + PSI), wrap_angle(theta_d + PSI)
+    phi_o, phi_d = wrap(theta_o + PSI), wrap(theta_d + PSI)
 
     def kick(a: float) -> float:
         sim = _sim(True, end)
@@ -172,3 +174,46 @@ def test_impact_moves_the_bar_toward_the_goal(case):
     if case is CASE_1:
         assert paper_direction(phi_o) * CFG.impact == -ours
         assert abs(kick(-ours)) < 1e-9  # the paper's sign: the bar does not break free
+
+
+@pytest.mark.parametrize(("margin", "slips"), [(1.02, False), (0.98, True)])
+def test_the_swing_grip_holds_at_the_slip_bound(margin, slips):
+    """Eq. (11) in closed loop at its bound (case 1, friction on, the simulator as referee).
+
+    The simulator's jaws carry 2 mu f_N (two jaws), the controller sizes f_N with mu: with
+    the plant's mu halved, ``grip_margin`` is the margin against linear slip itself. The
+    loop runs at the simulator's substep (10 kHz), so the force is sized at the state where
+    the reaction is checked (the in-period excursion at 1 ms is up to 20 %): 2 % above the
+    bound holds the bar through impact and swing to DONE, at the bound for most of the swing,
+    2 % below loses it at once. The
+    paper's cases at the default margins peak at 0.61 of the capacity, too far from the
+    bound to notice a term of eq. (9) missing (issue 18).
+    """
+    theta_o, theta_d, end = CASE_1
+    dt = 1e-4
+    probe = _sim(True, end).cfg
+    plant_bar = dataclasses.replace(BAR, mu=BAR.mu / 2.0)
+    sim = Simulator(plant_bar, dataclasses.replace(probe, control_dt=dt))
+    sim.reset(theta_o, PSI, theta_d)
+    cfg = dataclasses.replace(CFG, grip_margin=margin, control_period_s=dt)
+    use = []
+
+    def watch(state, cmd):
+        if state.step and cmd.phase in (Phase.IMPACT, Phase.SWING):
+            use.append(state.pivot_reaction / (2.0 * plant_bar.mu * state.normal_force))
+
+    result = run(RegraspController(BAR, cfg), sim, RegraspGoal(sim.state.episode, theta_d, PSI),
+                 4.0, watch)
+    print(f"\ngrip margin {margin}: {result.phase.name} ({result.text}), largest use of the "
+          f"linear capacity {max(use, default=math.nan):.4f}")
+    if slips:
+        assert result.phase == Phase.ABORTED and result.reason == Reason.LINEAR_SLIP
+        assert sim.state.linear_slip_count > 0
+    else:
+        assert result.phase == Phase.DONE, result.text
+        assert sim.state.linear_slip_count == 0
+        assert 0.97 < max(use) <= 1.0  # it did run at the bound ...
+        # ... most of the swing (outside the terminal bleed, which presses harder): a grip
+        # sized too high (e.g. eq. 9 without its phi_ddot term, which nearly cancels the
+        # tangential pull of the pivot and of gravity) runs far below it and fails here.
+        assert statistics.median(use) * margin == pytest.approx(1.0, abs=0.01)

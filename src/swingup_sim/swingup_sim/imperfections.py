@@ -23,7 +23,7 @@ these assumptions can be broken here, one parameter each, all off by default:
 ``step(a, f_N)`` applies the actuation imperfections to the commands and its ``state`` is
 the *measured* copy of the simulator's state (noisy, delayed bar; the arm's own fields, the
 step, episode and time are current, as the arm's encoders and the lockstep protocol are).
-Everything else (``safe_stop``, ``stats``, ``arm``, ...) is the simulator's.
+``safe_stop``, ``stats``, ``arm``, ... are the simulator's, passed on one by one.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from swingup_core.bar import BarParams, energy
+from swingup_core.bar import BarParams, energy, wrap
 from swingup_core.params import doc, require_non_negative, shipped
 
 #: Mismatch fields -> the BarParams field they scale.
@@ -209,11 +209,6 @@ def episode_rng(seed: int, episode: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(episode)])
 
 
-def _wrap(angle: float) -> float:
-    wrapped = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
-
-
 def measured(true_now: Any, sensed: Any, d_theta: float, d_theta_dot: float,
              bar: BarParams) -> Any:
     """The measured copy of ``true_now``: the bar as ``sensed`` (a delayed state) plus noise.
@@ -225,15 +220,15 @@ def measured(true_now: Any, sensed: Any, d_theta: float, d_theta_dot: float,
     the bar joint's entries of ``joint_positions``/``joint_velocities`` follow. Step,
     episode, time and every arm field stay current.
     """
-    theta = _wrap(sensed.theta + d_theta)
+    theta = wrap(sensed.theta + d_theta)
     theta_dot = sensed.theta_dot + d_theta_dot
     psi_dot = true_now.phi_dot - true_now.theta_dot
-    phi, phi_dot = _wrap(theta + true_now.psi), theta_dot + psi_dot
+    phi, phi_dot = wrap(theta + true_now.psi), theta_dot + psi_dot
     joints_q = true_now.joint_positions
     joints_v = true_now.joint_velocities
     if joints_q:
         # The bar joint's angle is unwrapped in the simulator: keep its turn count.
-        q_bar = joints_q[-1] + _wrap(theta - joints_q[-1])
+        q_bar = joints_q[-1] + wrap(theta - joints_q[-1])
         joints_q = (*joints_q[:-1], q_bar)
         joints_v = (*joints_v[:-1], theta_dot)
     return dataclasses.replace(
@@ -250,8 +245,9 @@ class ImperfectPlant:
     simulator steps. ``state`` (and what ``reset``/``step`` return) is the measured copy
     (:func:`measured`): the bar ``latency_s`` late plus noise. ``true_state`` is the
     simulator's own. The mismatch fields are the controller's business
-    (:meth:`Imperfections.controller_bar`) and are ignored here. Other attributes are the
-    simulator's (``safe_stop``, ``at_rest``, ``stats``, ``arm``, ``travel_limits``, ...).
+    (:meth:`Imperfections.controller_bar`) and are ignored here. ``safe_stop``,
+    ``safe_stopping``, ``at_rest``, ``stats``, ``arm``, ``bar``, ``cfg`` and
+    ``travel_limits`` are the simulator's, each passed on explicitly.
     """
 
     def __init__(self, sim: Any, imperfections: Imperfections) -> None:
@@ -266,11 +262,6 @@ class ImperfectPlant:
         self._state: Any = None
         self._resets = 0  # the noise of the k-th reset is drawn from (seed, k)
 
-    def __getattr__(self, name: str) -> Any:
-        if name == "sim":  # not set yet: no recursion
-            raise AttributeError(name)
-        return getattr(self.sim, name)  # only called for what this class does not define
-
     @property
     def state(self) -> Any:
         """The measured state after the last reset or step."""
@@ -283,9 +274,38 @@ class ImperfectPlant:
         """The simulator's own state (what really happened)."""
         return self.sim.state
 
+    # The simulator's own, named one by one (no attribute forwarding): what the node and
+    # the studies use of a plant besides reset, step and state.
     @property
     def at_rest(self) -> bool:
         return self.sim.at_rest
+
+    @property
+    def safe_stopping(self) -> bool:
+        return self.sim.safe_stopping
+
+    def safe_stop(self) -> Any:
+        return self.sim.safe_stop()
+
+    @property
+    def arm(self) -> Any:
+        return self.sim.arm
+
+    @property
+    def bar(self) -> BarParams:
+        return self.sim.bar
+
+    @property
+    def cfg(self) -> Any:
+        return self.sim.cfg
+
+    @property
+    def stats(self) -> Any:
+        return self.sim.stats
+
+    @property
+    def travel_limits(self) -> tuple[float, float]:
+        return self.sim.travel_limits
 
     def reset(self, theta_initial: float, pitch: float, theta_goal: float = math.nan,
               pivot_x: float = math.nan) -> Any:
