@@ -30,10 +30,15 @@ from collections import Counter, defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
-from swingup_studies.sweep import Progress, default_jobs, parallel_map, write_csv
+from swingup_studies.sweep import (
+    Progress,
+    default_jobs,
+    default_out,
+    parallel_map,
+    sigint_deferred,
+    write_csv,
+)
 
-ROOT = Path(__file__).resolve().parents[3]
-DEFAULT_OUT = ROOT / "out" / "robustness"
 #: Share of successful regrasps reported as the threshold.
 THRESHOLD = 0.9
 #: The fixed regrasps: (theta_initial, theta_goal, pitch or None = automatic), deg.
@@ -284,8 +289,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="robustness", description=__doc__.split("\n\n")[0])
     parser.add_argument("--jobs", type=int, default=default_jobs(),
                         help="worker processes (default: all cores)")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                        help="output directory (default out/robustness)")
+    parser.add_argument("--out", type=Path, default=default_out("robustness"),
+                        help="output directory (default out/robustness under $SWINGUP_ROOT, "
+                        "else under the current directory)")
     parser.add_argument("--studies", default="",
                         help=f"comma-separated subset of: {', '.join(STUDIES)}")
     parser.add_argument("--quick", action="store_true",
@@ -308,36 +314,37 @@ def main(argv: list[str] | None = None) -> int:
           f"without and with the EKF), {args.jobs} jobs", file=sys.stderr)
     progress = Progress(len(tasks), "robustness")
     results, interrupted = parallel_map(run_task, tasks, args.jobs, progress)
-    progress.close()
-    elapsed = time.monotonic() - progress.start
-    rows = [r for r in results if r is not None]
-    from swingup_studies.headless import FIELDS
+    with sigint_deferred():  # the outputs are written whole
+        progress.close()
+        elapsed = time.monotonic() - progress.start
+        rows = [r for r in results if r is not None]
+        from swingup_studies.headless import FIELDS
 
-    out = args.out
-    write_csv(out / "robustness.csv", rows, ("study", "level", "sign", "pair", "rep", *FIELDS))
-    summary = summarise(rows, studies, levels_of)
-    write_csv(out / "robustness_summary.csv", summary,
-              ("study", "level_index", "level", "unit", "estimator", "runs", "success",
-               "rejected", "failed", "success_share"))
-    limits = thresholds(summary, studies)
-    write_csv(out / "robustness_thresholds.csv", limits,
-              ("study", "unit", "estimator", "holds_up_to", "first_below", "summary"))
-    status = (f"interrupted: {len(rows)} of {len(tasks)} runs" if interrupted
-              else f"{len(rows)} runs")
-    counts = Counter(r["outcome"] for r in rows)
-    plot(summary, limits, studies, out / "robustness.png",
-         f"Regrasp robustness: share of {pairs} regrasps that succeed vs each imperfection's "
-         f"level (mismatch: x2, both ways; noise: x{NOISE_REPEATS} seeds); friction on "
-         f"({status})")
-    print(f"robustness: {status} in {elapsed:.1f} s ({counts['success']} success, "
-          f"{counts['rejected']} rejected, {counts['failed']} failed)", file=sys.stderr)
-    print(f"where the share of successful regrasps falls below {THRESHOLD:.0%}:",
-          file=sys.stderr)
-    for t in limits:
-        print(f"  {t['study']:<16} {t['estimator']:<4} {t['summary']}  [{t['unit']}]",
+        out = args.out
+        write_csv(out / "robustness.csv", rows, ("study", "level", "sign", "pair", "rep", *FIELDS))
+        summary = summarise(rows, studies, levels_of)
+        write_csv(out / "robustness_summary.csv", summary,
+                  ("study", "level_index", "level", "unit", "estimator", "runs", "success",
+                   "rejected", "failed", "success_share"))
+        limits = thresholds(summary, studies)
+        write_csv(out / "robustness_thresholds.csv", limits,
+                  ("study", "unit", "estimator", "holds_up_to", "first_below", "summary"))
+        status = (f"interrupted: {len(rows)} of {len(tasks)} runs" if interrupted
+                  else f"{len(rows)} runs")
+        counts = Counter(r["outcome"] for r in rows)
+        plot(summary, limits, studies, out / "robustness.png",
+             f"Regrasp robustness: share of {pairs} regrasps that succeed vs each imperfection's "
+             f"level (mismatch: x2, both ways; noise: x{NOISE_REPEATS} seeds); friction on "
+             f"({status})")
+        print(f"robustness: {status} in {elapsed:.1f} s ({counts['success']} success, "
+              f"{counts['rejected']} rejected, {counts['failed']} failed)", file=sys.stderr)
+        print(f"where the share of successful regrasps falls below {THRESHOLD:.0%}:",
               file=sys.stderr)
-    print(f"robustness: wrote {out}/robustness.csv, robustness_summary.csv, "
-          f"robustness_thresholds.csv and robustness.png", file=sys.stderr)
+        for t in limits:
+            print(f"  {t['study']:<16} {t['estimator']:<4} {t['summary']}  [{t['unit']}]",
+                  file=sys.stderr)
+        print(f"robustness: wrote {out}/robustness.csv, robustness_summary.csv, "
+              f"robustness_thresholds.csv and robustness.png", file=sys.stderr)
     return 130 if interrupted else 0
 
 

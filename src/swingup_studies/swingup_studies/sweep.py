@@ -16,20 +16,21 @@ The progress line (stderr) and the parallel runner are shared with ``robustness.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import math
+import multiprocessing
 import os
+import queue
 import signal
 import sys
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[3]
-DEFAULT_OUT = ROOT / "out" / "sweep"
 #: The paper's two cases (Section V): (theta_initial, theta_goal), deg.
 PAPER_CASES = ((80, -110), (-80, 110))
 #: --quick: a 4 x 4 grid (for tests).
@@ -117,8 +118,15 @@ class Progress:
 
 
 def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C is the parent's to handle (workers finish their task)."""
+    """Worker initializer: Ctrl-C is the parent's to handle (it stops the workers)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def default_out(study: str) -> Path:
+    """``out/<study>`` under ``$SWINGUP_ROOT`` (set by ``scripts/_env.sh``: the checkout, so
+    ``scripts/sweep`` writes where it always did), else under the current directory (an
+    installed package has no checkout to find from its own path)."""
+    return Path(os.environ.get("SWINGUP_ROOT") or ".") / "out" / study
 
 
 def default_jobs() -> int:
@@ -126,13 +134,24 @@ def default_jobs() -> int:
         os.cpu_count() or 1)
 
 
+#: Put on the results queue by the SIGINT handler.
+_STOP = object()
+
+
 def parallel_map(fn: Callable[[Any], dict], tasks: Sequence[Any], jobs: int,
                  progress: Progress) -> tuple[list[dict | None], bool]:
     """``fn`` over ``tasks`` in ``jobs`` processes; ``(results in task order, interrupted)``.
 
     Each result must be a dict with an ``outcome`` (counted on the progress line). On Ctrl-C
-    the queued tasks are dropped and the results so far returned (None for the rest); the
-    workers ignore SIGINT and finish the task they are on, then exit.
+    (SIGINT) the queued tasks are cancelled, the workers stopped at once (the tasks they were
+    on are dropped) and the results so far returned (None for the rest).
+
+    Why no KeyboardInterrupt here: raised at an arbitrary point of the main thread, it can
+    leave a future's lock held (``concurrent.futures.wait`` takes every pending future's
+    condition in a loop), and the executor's manager thread then blocks forever on it,
+    so the sweep and its workers never exit (issue 18). The handler below only puts a
+    marker on a ``queue.SimpleQueue`` (reentrant, safe in a signal handler), which the
+    loop reads beside the results the futures' callbacks put there.
     """
     results: list[dict | None] = [None] * len(tasks)
     if jobs <= 1:
@@ -143,29 +162,47 @@ def parallel_map(fn: Callable[[Any], dict], tasks: Sequence[Any], jobs: int,
         except KeyboardInterrupt:
             return results, True
         return results, False
+    finished: queue.SimpleQueue = queue.SimpleQueue()
+    previous = signal.signal(signal.SIGINT, lambda _sig, _frame: finished.put(_STOP))
+    before = set(multiprocessing.active_children())
     pool = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint)
-    interrupted = False
-    pending: dict = {}
+    futures = []
+    interrupted = True  # until every result is in (an exception also stops the workers)
     try:
-        pending = {pool.submit(fn, task): i for i, task in enumerate(tasks)}
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                i = pending.pop(fut)
-                results[i] = fut.result()
-                progress.update(results[i]["outcome"])
-    except KeyboardInterrupt:
-        interrupted = True
-        # Cancel the queued tasks here: shutdown(cancel_futures=True) alone does not once the
-        # executor object is gone (its manager thread only holds a weak reference to it).
-        for fut in pending:
-            fut.cancel()
-        for fut, i in pending.items():
-            if fut.done() and not fut.cancelled() and fut.exception() is None:
-                results[i] = fut.result()
+        for i, task in enumerate(tasks):
+            fut = pool.submit(fn, task)
+            fut.add_done_callback(lambda f, i=i: finished.put((i, f)))
+            futures.append(fut)
+        left = len(tasks)
+        while left:
+            item = finished.get()
+            if item is _STOP:
+                break
+            i, fut = item
+            left -= 1
+            results[i] = fut.result()
+            progress.update(results[i]["outcome"])
+        interrupted = left > 0
     finally:
-        pool.shutdown(wait=not interrupted, cancel_futures=True)
+        if interrupted:
+            for fut in futures:
+                fut.cancel()
+            for child in set(multiprocessing.active_children()) - before:
+                child.terminate()  # the pool's workers: the manager thread then winds up
+        pool.shutdown(wait=True)
+        signal.signal(signal.SIGINT, previous)
     return results, interrupted
+
+
+@contextlib.contextmanager
+def sigint_deferred() -> Iterator[None]:
+    """While the outputs are written, a (second) Ctrl-C is ignored: they take a moment, and
+    a half-written CSV or PNG would lose what the interrupted run kept."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 # ---------------------------------------------------------------------- CSV
@@ -289,8 +326,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="grid spacing, deg (must divide 360; default 10)")
     parser.add_argument("--jobs", type=int, default=default_jobs(),
                         help="worker processes (default: all cores)")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                        help="output directory (default out/sweep)")
+    parser.add_argument("--out", type=Path, default=default_out("sweep"),
+                        help="output directory (default out/sweep under $SWINGUP_ROOT, else "
+                        "under the current directory)")
     parser.add_argument("--estimator", choices=("none", "ekf"), default="none",
                         help="run Algorithm 1 behind the EKF (default none)")
     parser.add_argument("--pitch", type=float, default=None,
@@ -310,27 +348,28 @@ def main(argv: list[str] | None = None) -> int:
           f"friction on, {pitch}, estimator {args.estimator}, {args.jobs} jobs",
           file=sys.stderr)
     results, interrupted = parallel_map(run_pair, tasks, args.jobs, progress)
-    progress.close()
-    elapsed = time.monotonic() - progress.start
-    rows = [r for r in results if r is not None]
-    rows.sort(key=lambda r: (r["theta_initial_deg"], r["theta_goal_deg"]))
-    from swingup_studies.headless import FIELDS
+    with sigint_deferred():  # the outputs are written whole
+        progress.close()
+        elapsed = time.monotonic() - progress.start
+        rows = [r for r in results if r is not None]
+        rows.sort(key=lambda r: (r["theta_initial_deg"], r["theta_goal_deg"]))
+        from swingup_studies.headless import FIELDS
 
-    csv_path, png_path = args.out / "sweep.csv", args.out / "sweep.png"
-    write_csv(csv_path, rows, FIELDS)
-    counts = Counter(r["outcome"] for r in rows)
-    kinds = Counter(r["kind"] for r in rows if r["outcome"] != "success")
-    status = f"interrupted: {len(rows)} of {len(tasks)} pairs" if interrupted else (
-        f"{len(rows)} pairs")
-    title = (f"Swing-up regrasp success map: every {step:g} deg, {pitch}, friction on, "
-             f"estimator {args.estimator}\n({status}: {counts['success']} success, "
-             f"{counts['rejected']} rejected, {counts['failed']} failed)")
-    plot(rows, angles, png_path, title)
-    print(f"sweep: {status} in {elapsed:.1f} s: {counts['success']} success, "
-          f"{counts['rejected']} rejected, {counts['failed']} failed", file=sys.stderr)
-    for kind, count in kinds.most_common():
-        print(f"  {count:5d} {_legend(kind)}", file=sys.stderr)
-    print(f"sweep: wrote {csv_path} and {png_path}", file=sys.stderr)
+        csv_path, png_path = args.out / "sweep.csv", args.out / "sweep.png"
+        write_csv(csv_path, rows, FIELDS)
+        counts = Counter(r["outcome"] for r in rows)
+        kinds = Counter(r["kind"] for r in rows if r["outcome"] != "success")
+        status = f"interrupted: {len(rows)} of {len(tasks)} pairs" if interrupted else (
+            f"{len(rows)} pairs")
+        title = (f"Swing-up regrasp success map: every {step:g} deg, {pitch}, friction on, "
+                 f"estimator {args.estimator}\n({status}: {counts['success']} success, "
+                 f"{counts['rejected']} rejected, {counts['failed']} failed)")
+        plot(rows, angles, png_path, title)
+        print(f"sweep: {status} in {elapsed:.1f} s: {counts['success']} success, "
+              f"{counts['rejected']} rejected, {counts['failed']} failed", file=sys.stderr)
+        for kind, count in kinds.most_common():
+            print(f"  {count:5d} {_legend(kind)}", file=sys.stderr)
+        print(f"sweep: wrote {csv_path} and {png_path}", file=sys.stderr)
     return 130 if interrupted else 0
 
 
