@@ -33,6 +33,7 @@ from typing import Any
 from swingup_controller.algorithm import Phase, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import make_controller
+from swingup_controller.outcome import Reason
 from swingup_controller.request import RegraspPlan, RequestError, plan
 from swingup_controller.rollout import run
 from swingup_core import arm as arm_model
@@ -47,21 +48,49 @@ SUCCESS_RATE = 0.05
 #: Sim time beyond the controller's own timeouts before a run is cut, s.
 EXTRA_TIME_S = 0.5
 OUTCOMES = ("success", "rejected", "failed")
+#: The one place that says how each reason code (``swingup_controller.outcome.Reason``) is
+#: labelled in a row's ``kind`` and the sweep's legend (in code order: the legend's order).
+LABELS: dict[Reason, str] = {
+    Reason.NONE: "done",
+    Reason.BAD_REQUEST: "bad request",
+    Reason.BUSY: "busy",
+    Reason.NOTHING_TO_REGRASP: "nothing to regrasp",
+    Reason.NO_PITCH: "no pitch",
+    Reason.TRAVEL: "travel",
+    Reason.ENERGY_GAP: "energy gap (23)/(25)",
+    Reason.GOAL_NEAR_UPRIGHT: "goal near upright (24)",
+    Reason.SAME_SIDE: "same side (26)",
+    Reason.NO_BREAKAWAY: "no breakaway",
+    Reason.WOULD_STICK: "would stick",
+    Reason.ROLLOUT_FAILS: "model rollout fails",
+    Reason.PITCH_REFUSED: "pitch refused",
+    Reason.UNAVAILABLE: "unavailable",
+    Reason.NO_CATCH: "no catch (timeout)",
+    Reason.NOT_SETTLED: "not settled (timeout)",
+    Reason.LINEAR_SLIP: "linear slip",
+    Reason.CLAMP_LOST: "clamp lost",
+    Reason.WORKSPACE: "workspace",
+    Reason.INACCURATE: "inaccurate",
+    Reason.LOST_STATE: "lost state",
+    Reason.PROTECTIVE_STOP: "protective stop",
+    Reason.CONTROLLER_LOST: "controller lost",
+    Reason.SIMULATOR_LOST: "simulator lost",
+    Reason.CANCELED: "cancelled",
+    Reason.INTERNAL_ERROR: "internal error",
+    Reason.OTHER: "other",
+}
 #: ``kind`` values (why), by outcome, in the order the sweep's legend lists them.
 KINDS = {
-    "success": ("done",),
-    "rejected": ("nothing to regrasp", "no pitch", "travel", "energy gap (23)/(25)",
-                 "goal near upright (24)", "same side (26)", "no breakaway", "would stick",
-                 "model rollout fails", "pitch refused"),
-    "failed": ("no catch (timeout)", "not settled (timeout)", "linear slip", "clamp lost",
-               "workspace", "inaccurate", "lost state", "other"),
+    "success": (LABELS[Reason.NONE],),
+    "rejected": tuple(label for code, label in LABELS.items() if code.is_refusal),
+    "failed": tuple(label for code, label in LABELS.items() if code.is_failure),
 }
 #: The columns of a row, in CSV order.
 FIELDS = (
     "theta_initial_deg", "theta_goal_deg", "outcome", "kind", "reason", "pitch_deg",
     "pivot_x_m", "catch_time_s", "peak_pivot_acceleration_m_s2",
     "peak_realised_acceleration_m_s2", "final_error_deg", "final_theta_dot_rad_s",
-    "linear_slip_steps", "peak_torque_ratio", "sim_time_s", "estimator",
+    "linear_slip_steps", "peak_torque_ratio", "sim_time_s", "estimator", "reason_code",
 )
 
 Travel = Callable[[float], tuple[float, float]]
@@ -94,13 +123,13 @@ def _planning_config(cfg: ControllerConfig) -> ControllerConfig:
 
 @functools.lru_cache(maxsize=4096)
 def _plan_cached(theta_o: float, theta_d: float, pitch: float | None, bar: BarParams,
-                 cfg: ControllerConfig, sim_cfg: SimConfig) -> RegraspPlan | str:
+                 cfg: ControllerConfig, sim_cfg: SimConfig) -> RegraspPlan | RequestError:
     psi = math.nan if pitch is None else pitch
     try:
         return plan(theta_o, theta_d, psi, math.nan, math.nan, math.nan, math.nan, bar,
                     cfg, travel_function(sim_cfg))
     except RequestError as exc:
-        return str(exc)
+        return exc  # kept whole: its sentence and its reason code
 
 
 def plan_regrasp(theta_o: float, theta_d: float, pitch: float | None, bar: BarParams,
@@ -112,8 +141,8 @@ def plan_regrasp(theta_o: float, theta_d: float, pitch: float | None, bar: BarPa
     psi = None if pitch is None or math.isnan(pitch) else float(pitch)  # NaN is no cache key
     result = _plan_cached(float(theta_o), float(theta_d), psi, bar, _planning_config(cfg),
                           sim_cfg)
-    if isinstance(result, str):
-        raise RequestError(result)
+    if isinstance(result, RequestError):
+        raise result.with_traceback(None)  # the cached refusal, without the last raise's
     return result
 
 
@@ -124,50 +153,76 @@ def _simulator(bar: BarParams, sim_cfg: SimConfig) -> Simulator:
     return Simulator(bar, sim_cfg)
 
 
-def rejected_kind(reason: str) -> str:
-    """The ``kind`` of a refused request, from its reason: for a fixed pitch, the first
-    check of ``pitch.check_pitch`` that fails (eqs. 23-26 and the added ones)."""
-    checks = (
-        ("nothing to regrasp", "nothing to regrasp"),
-        ("horizontal pivot travel", "travel"),
-        ("expected pivot excursion", "travel"),
-        ("no usable pitch", "no pitch"),
-        ("neither (23) nor (25)", "energy gap (23)/(25)"),
-        ("(24)", "goal near upright (24)"),
-        ("(26) fails", "same side (26)"),
-        ("cannot break the bar free", "no breakaway"),
-        ("could stick short", "would stick"),
-        ("model rollout does not finish", "model rollout fails"),
-    )
-    return _first_match(reason, checks, "pitch refused")
+def code_of(source: Any) -> Reason | None:
+    """The reason code ``source`` (a RequestError, a Record, a RolloutResult) carries, if any.
+
+    TEMPORARY (issue 16): until pure's and sup's codes are merged, no attribute name is
+    fixed yet, so the first of these that holds a ``Reason`` is taken; then this becomes
+    that one attribute.
+    """
+    for name in ("reason_code", "code", "reason"):
+        value = getattr(source, name, None)
+        if isinstance(value, Reason):
+            return value
+    return None
 
 
-def failed_kind(reason: str) -> str:
-    """The ``kind`` of a failed run, from the controller's (or the simulator's) reason."""
-    checks = (
-        ("timeout: no catch", "no catch (timeout)"),
-        ("not finished within", "no catch (timeout)"),
-        ("timeout: not at rest", "not settled (timeout)"),
-        ("linear slip", "linear slip"),
-        ("clamp lost", "clamp lost"),
-        ("slipped during the brake", "clamp lost"),
-        ("workspace", "workspace"),
-        ("singular reach", "workspace"),
-        ("lost state", "lost state"),
-        ("final error", "inaccurate"),
-    )
-    return _first_match(reason, checks, "other")
+# ---- TEMPORARY fallback (issue 16), only where no code exists yet: delete from here ...
+#: (needle, code) of a planner's refusal, first match wins (pitch.check_pitch's order).
+_REFUSAL_SENTENCES = (
+    ("nothing to regrasp", Reason.NOTHING_TO_REGRASP),
+    ("horizontal pivot travel", Reason.TRAVEL),
+    ("expected pivot excursion", Reason.TRAVEL),
+    ("no usable pitch", Reason.NO_PITCH),
+    ("neither (23) nor (25)", Reason.ENERGY_GAP),
+    ("(24)", Reason.GOAL_NEAR_UPRIGHT),
+    ("(26) fails", Reason.SAME_SIDE),
+    ("cannot break the bar free", Reason.NO_BREAKAWAY),
+    ("could stick short", Reason.WOULD_STICK),
+    ("model rollout does not finish", Reason.ROLLOUT_FAILS),
+)
+#: (needle, code) of Algorithm 1's abort reasons, first match wins.
+_FAILURE_SENTENCES = (
+    ("timeout: no catch", Reason.NO_CATCH),
+    ("timeout: not at rest", Reason.NOT_SETTLED),
+    ("linear slip", Reason.LINEAR_SLIP),
+    ("clamp lost", Reason.CLAMP_LOST),
+    ("slipped during the brake", Reason.CLAMP_LOST),
+    ("singular reach", Reason.WORKSPACE),
+    ("lost state", Reason.LOST_STATE),
+)
 
 
-def _first_match(reason: str, checks: tuple[tuple[str, str], ...], default: str) -> str:
-    """The kind of the first (needle, kind) whose needle is in ``reason``, else ``default``."""
-    return next((kind for needle, kind in checks if needle in reason), default)
+def _code_from_sentence(text: str, table: tuple[tuple[str, Reason], ...],
+                        default: Reason) -> Reason:
+    return next((code for needle, code in table if needle in text), default)
+# ---- ... to here once RequestError and Record carry their codes.
 
 
-def _row(theta_o: float, theta_d: float, estimator: str, **values: Any) -> dict[str, Any]:
+def refusal_code(exc: RequestError) -> Reason:
+    """Why the planner refused: its code (the sentence only while it has none)."""
+    code = code_of(exc)
+    return code if code is not None else _code_from_sentence(
+        str(exc), _REFUSAL_SENTENCES, Reason.PITCH_REFUSED)
+
+
+def failure_code(source: Any, text: str) -> Reason:
+    """Why Algorithm 1 aborted: the code of its record (``source``; the sentence ``text``
+    only while it has none)."""
+    code = code_of(source)
+    return code if code is not None else _code_from_sentence(
+        text, _FAILURE_SENTENCES, Reason.OTHER)
+
+
+def _row(theta_o: float, theta_d: float, estimator: str, code: Reason,
+         **values: Any) -> dict[str, Any]:
+    """One row; ``outcome`` and ``kind`` follow from the reason ``code``."""
+    outcome = "success" if code == Reason.NONE else (
+        "rejected" if code.is_refusal else "failed")
     row: dict[str, Any] = dict.fromkeys(FIELDS, math.nan)
     row.update(theta_initial_deg=math.degrees(theta_o), theta_goal_deg=math.degrees(theta_d),
-               reason="", linear_slip_steps=0, estimator=estimator)
+               reason="", linear_slip_steps=0, estimator=estimator, outcome=outcome,
+               kind=LABELS[code], reason_code=code.name)
     row.update(values)
     return row
 
@@ -238,8 +293,7 @@ def run_regrasp(
     try:
         regrasp = plan_regrasp(theta_o, theta_d, pitch, ctrl_bar, ctrl_cfg, sim_cfg)
     except RequestError as exc:
-        return _row(theta_o, theta_d, ctrl_cfg.estimator, outcome="rejected",
-                    kind=rejected_kind(str(exc)), reason=str(exc),
+        return _row(theta_o, theta_d, ctrl_cfg.estimator, refusal_code(exc), reason=str(exc),
                     pitch_deg=math.nan if pitch is None else math.degrees(pitch))
     common = {"pitch_deg": math.degrees(regrasp.pitch), "pivot_x_m": regrasp.pivot_x}
     sim = _simulator(bar, sim_cfg)
@@ -247,8 +301,8 @@ def run_regrasp(
     try:
         plant.reset(regrasp.theta_initial, regrasp.pitch, regrasp.theta_goal, regrasp.pivot_x)
     except ValueError as exc:
-        return _row(theta_o, theta_d, ctrl_cfg.estimator, outcome="failed", kind="other",
-                    reason=f"reset: {exc}", **common)
+        return _row(theta_o, theta_d, ctrl_cfg.estimator, Reason.OTHER, reason=f"reset: {exc}",
+                    **common)
     controller = make_controller(ctrl_bar, ctrl_cfg)
     goal = RegraspGoal(plant.state.episode, regrasp.theta_goal, regrasp.pitch)
     peak = [0.0]
@@ -261,8 +315,10 @@ def run_regrasp(
     try:
         result = run(controller, plant, goal, limit, observer=watch)
         phase, reason = result.phase, result.reason
-    except WorkspaceError as exc:
-        phase, reason = Phase.ABORTED, f"workspace: {exc}"
+        code = (failure_code(controller.record, reason) if phase == Phase.ABORTED
+                else Reason.NO_CATCH)  # not DONE either: cut at ``limit``
+    except WorkspaceError as exc:  # the simulator's: the arm left its workspace
+        phase, reason, code = Phase.ABORTED, f"workspace: {exc}", Reason.WORKSPACE
     true = sim.state
     rec = controller.record
     error = float(wrap_angle(true.theta - theta_d))
@@ -281,13 +337,13 @@ def run_regrasp(
         bad = (abs(error) > SUCCESS_ANGLE or abs(true.theta_dot) > SUCCESS_RATE
                or true.linear_slip_count > 0)
         if not bad:
-            return _row(theta_o, theta_d, ctrl_cfg.estimator, outcome="success", kind="done",
-                        reason="done", **values)
+            return _row(theta_o, theta_d, ctrl_cfg.estimator, Reason.NONE, reason="done",
+                        **values)
+        code = Reason.LINEAR_SLIP if true.linear_slip_count > 0 else Reason.INACCURATE
         reason = (f"final error {math.degrees(error):+.3f} deg, {true.theta_dot:+.3f} rad/s, "
                   f"{true.linear_slip_count} linear slip steps")
-    return _row(theta_o, theta_d, ctrl_cfg.estimator, outcome="failed",
-                kind=failed_kind(reason), reason=reason, **values)
+    return _row(theta_o, theta_d, ctrl_cfg.estimator, code, reason=reason, **values)
 
 
-__all__ = ["FIELDS", "KINDS", "OUTCOMES", "calibrated", "plan_regrasp", "run_regrasp",
-           "travel_function"]
+__all__ = ["FIELDS", "KINDS", "LABELS", "OUTCOMES", "calibrated", "code_of", "failure_code",
+           "plan_regrasp", "refusal_code", "run_regrasp", "travel_function"]

@@ -36,9 +36,12 @@ PAPER_CASES = ((80, -110), (-80, 110))
 #: --quick: a 4 x 4 grid (for tests).
 QUICK_STEP = 90.0
 
-# Colours of the outcome map, by kind (headless.KINDS); "not run": an interrupted sweep.
+# Colours of the outcome map, by kind (headless.LABELS of the reason codes); "not run": an
+# interrupted sweep. The kinds a headless run never gives (busy, lost nodes, ...) have one.
 COLOURS = {
     "done": "#2ca02c",
+    "bad request": "#000000",
+    "busy": "#000000",
     "nothing to regrasp": "#f0f0f0",
     "no pitch": "#b0b0b0",
     "travel": "#9ecae1",
@@ -49,6 +52,7 @@ COLOURS = {
     "would stick": "#5a5a5a",
     "model rollout fails": "#08519c",
     "pitch refused": "#393939",
+    "unavailable": "#000000",
     "no catch (timeout)": "#d62728",
     "not settled (timeout)": "#ff9896",
     "linear slip": "#ff7f0e",
@@ -56,6 +60,11 @@ COLOURS = {
     "workspace": "#8c564b",
     "inaccurate": "#e377c2",
     "lost state": "#bcbd22",
+    "protective stop": "#000000",
+    "controller lost": "#000000",
+    "simulator lost": "#000000",
+    "cancelled": "#000000",
+    "internal error": "#000000",
     "other": "#000000",
     "not run": "#ffffff",
 }
@@ -256,7 +265,8 @@ def plot(rows: list[dict], angles: list[float], path: Path, title: str) -> None:
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    from swingup_studies.headless import KINDS
+    from swingup_controller.outcome import Reason
+    from swingup_studies.headless import KINDS, LABELS
 
     n = len(angles)
     index = {round(a, 6): k for k, a in enumerate(angles)}
@@ -268,7 +278,7 @@ def plot(rows: list[dict], angles: list[float], path: Path, title: str) -> None:
     for row in rows:
         i = index[round(row["theta_initial_deg"], 6)]
         j = index[round(row["theta_goal_deg"], 6)]
-        kinds[i, j] = order.index(row["kind"]) if row["kind"] in order else order.index("other")
+        kinds[i, j] = order.index(LABELS[Reason[row["reason_code"]]])  # by code, not words
         if row["outcome"] == "success":
             catch[i, j] = row["catch_time_s"]
             accel[i, j] = row["peak_pivot_acceleration_m_s2"]
