@@ -8,16 +8,22 @@ it has done.
 from __future__ import annotations
 
 import csv
+import io
 import math
+import multiprocessing
+import os
 import signal
 import subprocess
+import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from swingup_controller.outcome import Reason
 from swingup_sim.imperfections import Imperfections
 from swingup_studies import sweep
-from swingup_studies.headless import FIELDS, KINDS, OUTCOMES, run_regrasp
+from swingup_studies.headless import FIELDS, KINDS, LABELS, OUTCOMES, run_regrasp
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,6 +40,8 @@ def test_the_sweeps_worker_on_a_mini_grid():
         assert set(row) == set(FIELDS)
         assert row["outcome"] in OUTCOMES and row["kind"] in KINDS[row["outcome"]]
         assert row["reason"]
+        assert row["kind"] == LABELS[Reason[row["reason_code"]]]  # the kind is the code's
+    assert [r["reason_code"] for r in rows] == ["NONE", "NOTHING_TO_REGRASP", "LINEAR_SLIP"]
     ok, rejected, failed = rows
     assert (ok["theta_initial_deg"], ok["theta_goal_deg"]) == pytest.approx((80.0, -110.0))
     assert 0.1 < ok["catch_time_s"] < 1.0 and abs(ok["final_error_deg"]) < 0.5
@@ -46,6 +54,7 @@ def test_the_sweeps_worker_on_a_mini_grid():
 def test_a_fixed_pitch_that_does_not_fit_is_rejected_with_the_reason():
     row = run_regrasp(D(80), D(-110), D(110))  # the goal upright: eq. (24) fails
     assert row["outcome"] == "rejected" and row["kind"] == "goal near upright (24)"
+    assert row["reason_code"] == "GOAL_NEAR_UPRIGHT"
     assert "pitch 110.0 deg cannot regrasp" in row["reason"] and "(24)" in row["reason"]
     assert row["pitch_deg"] == pytest.approx(110.0)
 
@@ -69,6 +78,11 @@ def test_a_quick_sweep_writes_its_csv_and_png(tmp_path):
     assert sum(r["outcome"] == "success" for r in rows) >= 8
     assert sum(r["kind"] == "nothing to regrasp" for r in rows) == 4  # the diagonal
     assert (tmp_path / "sweep.png").read_bytes()[:8] == PNG_MAGIC
+    # The outcome map in the PNG: its cells' colours cover areas in the ratio of the rows.
+    image = _pixels(tmp_path / "sweep.png")
+    done, nothing = (_area(image, sweep.COLOURS[k]) for k in ("done", "nothing to regrasp"))
+    successes = sum(r["kind"] == "done" for r in rows)
+    assert nothing > 0 and done / nothing == pytest.approx(successes / 4, rel=0.1)
     assert "16 pairs" in done.stderr and "sweep [" in done.stderr
 
 
@@ -108,3 +122,96 @@ def test_ctrl_c_stops_the_sweep_and_keeps_what_is_done(tmp_path):
     assert 0 < len(rows) < 144
     assert "interrupted" in rest
     assert (tmp_path / "sweep.png").read_bytes()[:8] == PNG_MAGIC
+    if any(r["kind"] == "done" for r in rows):  # the successes so far are on the map
+        assert _area(_pixels(tmp_path / "sweep.png"), sweep.COLOURS["done"]) > 0
+
+
+def _pixels(path: Path) -> np.ndarray:
+    """The PNG decoded (matplotlib.image) as 8-bit RGB."""
+    import matplotlib.image
+
+    return np.round(matplotlib.image.imread(path)[..., :3] * 255).astype(int)
+
+
+def _area(image: np.ndarray, colour: str) -> int:
+    """Pixels of exactly ``colour`` ('#rrggbb')."""
+    rgb = [int(colour[k:k + 2], 16) for k in (1, 3, 5)]
+    return int(np.all(image == rgb, axis=-1).sum())
+
+
+def test_the_sweeps_figure_shows_each_pair_by_its_reason_code():
+    """The figure's data, not its file size: the outcome panel's cell of each pair holds
+    its code's kind (the rest "not run"), the legend counts them, and the catch-time and
+    acceleration panels hold the successes' values only."""
+    angles = [-90.0, 0.0, 90.0, 180.0]
+    nan = math.nan
+    rows = [
+        {"theta_initial_deg": 90.0, "theta_goal_deg": -90.0, "outcome": "success",
+         "reason_code": "NONE", "catch_time_s": 0.25, "peak_pivot_acceleration_m_s2": 31.0},
+        {"theta_initial_deg": 0.0, "theta_goal_deg": 0.0, "outcome": "rejected",
+         "reason_code": "NOTHING_TO_REGRASP", "catch_time_s": nan,
+         "peak_pivot_acceleration_m_s2": nan},
+        {"theta_initial_deg": -90.0, "theta_goal_deg": 180.0, "outcome": "failed",
+         "reason_code": "LINEAR_SLIP", "catch_time_s": 0.3, "peak_pivot_acceleration_m_s2": 20.0},
+    ]
+    fig = sweep.figure(rows, angles, "test")
+    outcome, catch, accel = (ax for ax in fig.axes if ax.get_title())
+    order = [k for o in ("success", "rejected", "failed") for k in KINDS[o]] + ["not run"]
+    kinds = np.asarray(outcome.collections[0].get_array()).reshape(4, 4)  # [initial, goal]
+    expected = np.full((4, 4), order.index("not run"))
+    expected[2, 0], expected[1, 1] = order.index("done"), order.index("nothing to regrasp")
+    expected[0, 3] = order.index("linear slip")
+    assert (kinds == expected).all()
+    legend = [t.get_text() for t in outcome.get_legend().get_texts()]
+    assert legend == ["success (1)", "rejected: nothing to regrasp (1)",
+                      "failed: linear slip (1)", "not run (13)"]
+    for ax, value in ((catch, 0.25), (accel, 31.0)):
+        data = ax.collections[0].get_array().reshape(4, 4)
+        assert data.count() == 1 and data[2, 0] == pytest.approx(value)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_every_reason_code_has_a_label_and_a_colour():
+    """One label per code (the legend branches on codes; a new code is labelled here)."""
+    assert set(LABELS) == set(Reason)
+    assert len(set(LABELS.values())) == len(LABELS)
+    assert all(label in sweep.COLOURS for label in LABELS.values())
+
+
+def _echo_slowly(task: dict) -> dict:
+    time.sleep(0.01)
+    return task
+
+
+class _CtrlCAtFirstResult(sweep.Progress):
+    """Sends this process SIGINT on the first result and records whether a
+    KeyboardInterrupt came out of it (it must not: see sweep.parallel_map)."""
+
+    raised = False
+
+    def update(self, outcome: str) -> None:
+        super().update(outcome)
+        if self.done == 1:
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0)  # the Python-level handler runs here, in the main thread
+            except KeyboardInterrupt:
+                self.raised = True
+                raise
+
+
+def test_ctrl_c_in_the_parallel_map_raises_nothing_and_stops_the_workers():
+    """A Ctrl-C during the map must not raise KeyboardInterrupt in the main thread, which
+    could land in concurrent.futures' lock loop and deadlock the pool's manager thread at
+    exit (issue 18); the map returns what is done, and no worker is left running."""
+    tasks = [{"outcome": "success", "k": k} for k in range(2000)]
+    progress = _CtrlCAtFirstResult(len(tasks), "test", stream=io.StringIO())
+    results, interrupted = sweep.parallel_map(_echo_slowly, tasks, 2, progress)
+    assert not progress.raised
+    assert interrupted
+    done = [r for r in results if r is not None]
+    assert 0 < len(done) < len(tasks) and all(r == tasks[r["k"]] for r in done)
+    assert multiprocessing.active_children() == []
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored

@@ -256,7 +256,19 @@ def run_pair(task: tuple) -> dict:
 
 
 def plot(rows: list[dict], angles: list[float], path: Path, title: str) -> None:
-    """Three heat maps (outcome and why, catch time, peak commanded |a|) as a PNG."""
+    """:func:`figure` as a PNG."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(rows, angles, title)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def figure(rows: list[dict], angles: list[float], title: str):
+    """Three heat maps over (theta_goal, theta_initial): the outcome and why (by reason code,
+    the cells of ``angles`` without a row "not run"), the catch time and the peak commanded
+    |a| (successes only). Returns the matplotlib Figure."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -315,9 +327,7 @@ def plot(rows: list[dict], angles: list[float], path: Path, title: str) -> None:
                     label="paper's cases" if k == 0 else None)
     axes[1].legend(loc="upper right", fontsize=8, framealpha=0.8)
     fig.suptitle(title, fontsize=12)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    return fig
 
 
 def _legend(kind: str) -> str:
