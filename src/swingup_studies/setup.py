@@ -1,4 +1,4 @@
-"""ament_python package swingup_studies: headless studies: sweep, robustness"""
+"""ament_python package swingup_studies: headless studies: sweep, robustness; bench, soak"""
 
 from setuptools import find_packages, setup
 
@@ -16,7 +16,7 @@ setup(
     zip_safe=True,
     maintainer="swingup",
     maintainer_email="swingup@example.com",
-    description="headless studies: sweep, robustness",
+    description="headless studies: sweep, robustness; the bench and soak libraries",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

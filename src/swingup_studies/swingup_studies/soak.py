@@ -1,6 +1,9 @@
 """``scripts/soak``: many regrasps back-to-back through the service, recorder on, and a
 report on what the nodes' processes gained on the way (memory, file handles, threads).
 
+The library of ``scripts/soak`` (its thin entry point); the nodes start through the
+project's launcher ``scripts/lib/graph.py`` (``bench.tools``).
+
     scripts/soak [--count 200] [--baseline 20] [--json]
 
 Every regrasp is feasible (the paper's two cases at their pitch, alternating), so every one
@@ -21,10 +24,8 @@ import time
 from pathlib import Path
 
 import psutil
-import rclpy
-from graph import Graph
 
-from swingup_supervisor.regrasp_client import as_dict, build_request, call
+from swingup_studies.bench import tools
 
 CASES = ((80.0, -110.0, 130.0), (-80.0, 110.0, 130.0))
 NODES = ("simulator", "controller", "supervisor", "bag_recorder")
@@ -53,8 +54,12 @@ def _raise_interrupt(_sig: int, _frame: object) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
+    import rclpy
+
+    from swingup_supervisor.regrasp_client import as_dict, build_request, call
+
     bags = args.bags or Path(tempfile.mkdtemp(prefix="swingup-soak-"))
-    graph = Graph(log_dir=bags / "logs")
+    graph = tools("graph").Graph(log_dir=bags / "logs")
     report: dict = {"regrasps": 0, "failures": [], "bags": str(bags)}
     try:
         graph.start("simulator")
@@ -138,8 +143,8 @@ def _pair(values: list[int]) -> str:
     return f"{values[0]}->{values[1]}"
 
 
-def main() -> int:
-    args = parser().parse_args()
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     if args.count < 1 or not args.baseline >= 1:
         print("soak: --count and --baseline must be >= 1", file=sys.stderr)
         return 2

@@ -1,5 +1,9 @@
 """``scripts/bench``: how fast the regrasp runs, each figure against a limit of the same run.
 
+The library of ``scripts/bench`` (its thin entry point). The graph sections start the nodes
+through the project's launcher, ``scripts/lib/graph.py`` (and take their domain through
+``scripts/lib/domains.py``), which ``scripts/bench`` puts on the path: see :func:`tools`.
+
     scripts/bench [--json] [--rounds N] [--only lib,ros,latency,batch]
 
 1. ``lib``: the library closed loop (Simulator + RegraspController, no ROS) of the paper's
@@ -46,8 +50,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-LIB = Path(__file__).resolve().parent
-sys.path.insert(0, str(LIB))
 D = math.radians
 PAPER_CASE = (80.0, -110.0, 130.0)  # deg: from, to, pitch
 GOALS = {
@@ -62,6 +64,19 @@ GOALS = {
 
 def progress(text: str) -> None:
     print(f"bench: {text}", flush=True)
+
+
+def tools(name: str) -> Any:
+    """``graph`` or ``domains`` of ``scripts/lib`` (the launcher stand-in of this machine,
+    not part of an installed package), with a one-line error when not run by scripts/bench.
+    """
+    import importlib
+
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        raise SystemExit(f"bench: {name}.py of scripts/lib is not on the path: run this as "
+                         "scripts/bench") from None
 
 
 # --------------------------------------------------------------------------- 1. library
@@ -309,9 +324,7 @@ def bench_batch(rounds: int, jobs: int) -> dict[str, Any]:
 def claim_domain() -> int:
     """Lock a free ROS_DOMAIN_ID in 100..199 for this run (held until the process exits):
     no lock file held (the tests' scheme, :mod:`domains`) and no DDS participant on it."""
-    import domains
-
-    return domains.claim(100, 100, 100 + os.getpid() % 100, skip_bound=True)
+    return tools("domains").claim(100, 100, 100 + os.getpid() % 100, skip_bound=True)
 
 
 def node_env(domain: int) -> dict[str, str]:
@@ -377,7 +390,7 @@ class RosGraph:
 
     def __init__(self, name: str, recorder: bool, work: Path, sim_params: tuple[str, ...] = (),
                  controller_params: tuple[str, ...] = ()):
-        from graph import Graph
+        Graph = tools("graph").Graph
 
         self.name, self.recorder = name, recorder
         self.domain = claim_domain()
@@ -508,7 +521,7 @@ class PingPong:
 
         self.domain = claim_domain()
         self.log = open(work / "echo.log", "w")  # noqa: SIM115
-        self.proc = subprocess.Popen([sys.executable, __file__, "--echo"],
+        self.proc = subprocess.Popen([sys.executable, "-m", "swingup_studies.bench", "--echo"],
                                      env=node_env(self.domain), stdout=self.log,
                                      stderr=subprocess.STDOUT, start_new_session=True)
         self.ros = Ros(self.domain, "bench_ping", events=True)
@@ -545,10 +558,8 @@ class PingPong:
         return n / (time.perf_counter() - t0)
 
     def stop(self) -> None:
-        from graph import stop_process
-
         self.ros.close()
-        stop_process(self.proc, 5.0)
+        tools("graph").stop_process(self.proc, 5.0)
         self.log.close()
 
 
