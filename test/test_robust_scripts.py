@@ -215,3 +215,28 @@ def test_ctrl_c_in_the_parallel_map_raises_nothing_and_stops_the_workers():
     assert 0 < len(done) < len(tasks) and all(r == tasks[r["k"]] for r in done)
     assert multiprocessing.active_children() == []
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+def test_a_code_wins_over_the_sentence():
+    """The kind follows the code a refusal or a record carries; the sentence only fills in
+    while the planner and Algorithm 1 have no codes yet (headless' marked fallback)."""
+    from types import SimpleNamespace
+
+    from swingup_controller.request import RequestError
+    from swingup_studies.headless import failure_code, refusal_code
+
+    assert failure_code(SimpleNamespace(reason_code=Reason.CLAMP_LOST),
+                        "timeout: no catch within 3 s") == Reason.CLAMP_LOST
+    assert failure_code(SimpleNamespace(reason="linear slip at t = 0.2 s"),
+                        "linear slip at t = 0.2 s") == Reason.LINEAR_SLIP
+    refused = RequestError("pitch 110.0 deg cannot regrasp: (26) fails")
+    refused.reason = Reason.TRAVEL  # a code, as sup's RequestError will carry
+    assert refusal_code(refused) == Reason.TRAVEL
+    assert refusal_code(RequestError("pitch 110.0 deg: (26) fails")) == Reason.SAME_SIDE
+
+
+def test_the_default_out_dir_is_under_swingup_root_else_the_current_dir(monkeypatch):
+    monkeypatch.setenv("SWINGUP_ROOT", "/some/checkout")
+    assert sweep.default_out("sweep") == Path("/some/checkout/out/sweep")
+    monkeypatch.delenv("SWINGUP_ROOT")
+    assert sweep.default_out("robustness") == Path("out/robustness")
