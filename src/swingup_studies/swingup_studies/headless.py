@@ -17,7 +17,9 @@ request, in one process, for sweeps and benchmarks (``scripts/sweep``,
    lockstep through ``rollout.run``.
 3. Judge on the simulator's *true* state: ``success`` is DONE with the bar within
    ``SUCCESS_ANGLE`` of the goal, slower than ``SUCCESS_RATE``, and no linear slip (as
-   test_ctrl_grid); anything else is ``failed``, with ``kind`` saying why.
+   test_ctrl_grid); anything else is ``failed``. Why is a reason code (``reason_code``,
+   labelled ``kind`` by :data:`LABELS`), never read from the sentence once the planner and
+   Algorithm 1 give codes.
 
 Times are sim times; nothing here measures wall-clock time.
 """
@@ -274,7 +276,8 @@ def run_regrasp(
       ``EXTRA_TIME_S``).
 
     Returns a dict with the keys :data:`FIELDS`: angles in degrees, ``outcome`` in
-    :data:`OUTCOMES`, ``kind`` (why, one of :data:`KINDS`), ``reason`` (the planner's or the
+    :data:`OUTCOMES`, ``reason_code`` (why: the name of a ``swingup_controller.outcome.Reason``),
+    ``kind`` (that code's label in :data:`LABELS`), ``reason`` (the planner's or the
     controller's words), ``pitch_deg``, ``pivot_x_m`` (start), ``catch_time_s`` (from the
     impact), ``peak_pivot_acceleration_m_s2`` (largest commanded |a|),
     ``peak_realised_acceleration_m_s2`` (largest |a| the arm realised, per period),
