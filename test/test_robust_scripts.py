@@ -80,9 +80,9 @@ def test_a_quick_sweep_writes_its_csv_and_png(tmp_path):
     assert (tmp_path / "sweep.png").read_bytes()[:8] == PNG_MAGIC
     # The outcome map in the PNG: its cells' colours cover areas in the ratio of the rows.
     image = _pixels(tmp_path / "sweep.png")
-    done, nothing = (_area(image, sweep.COLOURS[k]) for k in ("done", "nothing to regrasp"))
+    green, grey = (_area(image, sweep.COLOURS[k]) for k in ("done", "nothing to regrasp"))
     successes = sum(r["kind"] == "done" for r in rows)
-    assert nothing > 0 and done / nothing == pytest.approx(successes / 4, rel=0.1)
+    assert grey > 0 and green / grey == pytest.approx(successes / 4, rel=0.1)
     assert "16 pairs" in done.stderr and "sweep [" in done.stderr
 
 
