@@ -103,21 +103,36 @@ def test_a_quick_robustness_run_writes_its_csvs_and_png(tmp_path):
     assert "falls below 90%" in done.stderr
 
 
-def test_ctrl_c_stops_the_sweep_and_keeps_what_is_done(tmp_path):
-    """SIGINT once some pairs are done (seen on the progress line): exit 130, a partial CSV
-    and a PNG of it."""
-    proc = subprocess.Popen([str(ROOT / "scripts" / "sweep"), "--step", "30", "--jobs", "2",
-                             "--out", str(tmp_path)], cwd=ROOT, stderr=subprocess.PIPE,
-                            text=True)
+def _interrupt(script: str, *args: str) -> str:
+    """Run ``script``, SIGINT it once some runs are done (seen on its progress line), wait
+    for it to exit 130; its stderr after the signal."""
+    proc = subprocess.Popen([str(ROOT / "scripts" / script), *args], cwd=ROOT,
+                            stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None
     seen = []
     for line in proc.stderr:
         seen.append(line)
-        if line.startswith("sweep [") and " 0/" not in line:
+        if line.startswith(f"{script} [") and " 0/" not in line:
             proc.send_signal(signal.SIGINT)
             break
     rest = proc.communicate(timeout=120)[1]
     assert proc.returncode == 130, "".join(seen) + rest
+    return rest
+
+
+def test_ctrl_c_stops_the_robustness_study_and_keeps_what_is_done(tmp_path):
+    rest = _interrupt("robustness", "--studies", "latency", "--jobs", "2", "--out",
+                      str(tmp_path))
+    assert "interrupted" in rest
+    assert 0 < len(_rows(tmp_path / "robustness.csv")) < 16 + 9 * 2 * 8
+    assert _rows(tmp_path / "robustness_summary.csv")
+    assert (tmp_path / "robustness.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_ctrl_c_stops_the_sweep_and_keeps_what_is_done(tmp_path):
+    """SIGINT once some pairs are done (seen on the progress line): exit 130, a partial CSV
+    and a PNG of it."""
+    rest = _interrupt("sweep", "--step", "30", "--jobs", "2", "--out", str(tmp_path))
     rows = _rows(tmp_path / "sweep.csv")
     assert 0 < len(rows) < 144
     assert "interrupted" in rest
