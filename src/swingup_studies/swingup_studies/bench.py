@@ -2,7 +2,7 @@
 
 The library of ``scripts/bench`` (its thin entry point). The graph sections start the nodes
 through the project's launcher, ``scripts/lib/graph.py`` (and take their domain through
-``scripts/lib/domains.py``), which ``scripts/bench`` puts on the path: see :func:`tools`.
+``scripts/lib/domains.py``), found under ``$SWINGUP_ROOT``: see :func:`tools`.
 
     scripts/bench [--json] [--rounds N] [--only lib,ros,latency,batch]
 
@@ -67,16 +67,21 @@ def progress(text: str) -> None:
 
 
 def tools(name: str) -> Any:
-    """``graph`` or ``domains`` of ``scripts/lib`` (the launcher stand-in of this machine,
-    not part of an installed package), with a one-line error when not run by scripts/bench.
-    """
+    """``graph`` or ``domains`` of ``$SWINGUP_ROOT/scripts/lib`` (the launcher stand-in of
+    this machine, not part of an installed package; ``scripts/_env.sh`` sets SWINGUP_ROOT),
+    with a one-line error when there is none. The path goes into this process's
+    ``sys.path`` only, not into the environment the nodes inherit."""
     import importlib
 
+    root = os.environ.get("SWINGUP_ROOT")
+    lib = str(Path(root) / "scripts" / "lib") if root else None
+    if lib and lib not in sys.path:
+        sys.path.append(lib)
     try:
         return importlib.import_module(name)
     except ImportError:
-        raise SystemExit(f"bench: {name}.py of scripts/lib is not on the path: run this as "
-                         "scripts/bench") from None
+        raise SystemExit(f"bench: no scripts/lib/{name}.py (SWINGUP_ROOT={root or 'unset'}): "
+                         "run this through scripts/bench or scripts/soak") from None
 
 
 # --------------------------------------------------------------------------- 1. library
