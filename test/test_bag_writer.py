@@ -8,6 +8,7 @@ rosbags' CDR serializer (rclpy's ``serialize_message`` pads some types with stra
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -30,12 +31,15 @@ from mcap_recorder.writer import (
     ROSBAG2_CHUNK_SIZE,
     TIME_MAX_NS,
     BagError,
+    BagStats,
     MessageDefinitionNotFoundError,
     Rosbag2McapWriter,
     TopicInfo,
+    bag_metadata,
     dump_yaml,
     find_interface_file,
     message_definition,
+    metadata_yaml,
     msg_dependencies,
     qos_profile,
     recover_bag,
@@ -226,6 +230,99 @@ def test_yaml_is_block_style_and_round_trips() -> None:
     assert DURATION_INFINITE_NS == 2**63 - 1
 
 
+#: metadata.yaml of the one-topic bag below, as the hand-written emitter (before PyYAML) wrote it.
+ONE_TOPIC_YAML = """\
+rosbag2_bagfile_information:
+  version: 9
+  storage_identifier: mcap
+  duration:
+    nanoseconds: 2000000
+  starting_time:
+    nanoseconds_since_epoch: 1000000000
+  message_count: 3
+  topics_with_message_count:
+    - topic_metadata:
+        name: /a
+        type: std_msgs/msg/Float64
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: keep_last
+            depth: 7
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_abababababababababababababababababababababababab
+      message_count: 3
+  compression_format: ""
+  compression_mode: ""
+  relative_file_paths:
+    - one_0.mcap
+  files:
+    - path: one_0.mcap
+      starting_time:
+        nanoseconds_since_epoch: 1000000000
+      duration:
+        nanoseconds: 2000000
+      message_count: 3
+  custom_data: ~
+  ros_distro: jazzy
+"""
+#: sha256 of what the hand-written emitter wrote for each bag of ``golden_bags`` (and for
+#: the channel QoS text), taken from commit 568c7e2 before it was replaced by PyYAML.
+GOLDEN_SHA256 = {
+    "one_topic": "69ecbe6e7875c0f7f620960adc35af7f0133217c19bcdb927be78692aacf57a2",
+    "three_topics": "9816315e246f712c731eca34838a26d32863e7e106a0cb3bed714c1d5d1362d7",
+    "empty": "f80f15d36a4febff8b907d299a4e0b0e76b7243c3ac9cb06cadee45ecec43741",
+    "no_topics": "d1f824d45e4ffbe736fa0f0f522549447dfb4a00ddde3c389e50a467943f3f8a",
+    "qos": "d130d8d0b75b85545506abdf8335337a18334a69a661ffdf1936f59559f10c2d",
+}
+
+
+def golden_bags() -> dict[str, str]:
+    """metadata.yaml texts of four bags (QoS variety, no hash, no messages, no topics)."""
+    qos = (qos_profile(depth=7),)
+    odd = (qos_profile(history="keep_all", depth=0, reliability="best_effort",
+                       durability="transient_local", deadline_ns=1_500_000_000,
+                       liveliness="manual_by_topic", avoid_ros_namespace_conventions=True),
+           qos_profile())
+    a = TopicInfo("/a", "std_msgs/msg/Float64", qos, "RIHS01_" + "ab" * 24)
+    b = TopicInfo("/b", "std_msgs/msg/String", odd, "")
+    c = TopicInfo("/swingup/object_state", "swingup_interfaces/msg/ObjectState", (), "RIHS01_00ff")
+    counts = {"/a": 500, "/b": 100, "/swingup/object_state": 0}
+    return {
+        "one_topic": metadata_yaml(bag_metadata(
+            "one_0.mcap", [a], BagStats({"/a": 3}, 1_000_000_000, 1_002_000_000))),
+        "three_topics": metadata_yaml(bag_metadata(
+            "run_0.mcap", [a, b, c], BagStats(counts, 1_000_000_000, 1_499_000_000))),
+        "empty": metadata_yaml(bag_metadata("empty_0.mcap", [a], BagStats())),
+        "no_topics": metadata_yaml(bag_metadata("none_0.mcap", [], BagStats(), ros_distro="")),
+        "qos": serialize_qos_profiles([qos_profile(depth=7),
+                                       qos_profile(reliability="best_effort")]),
+    }
+
+
+def test_metadata_yaml_is_byte_identical_to_the_hand_written_emitters() -> None:
+    """PyYAML replaced a 70-line emitter (issue 16); what it writes did not change a byte."""
+    import hashlib
+
+    texts = golden_bags()
+    assert texts["one_topic"] == ONE_TOPIC_YAML
+    assert {name: hashlib.sha256(text.encode()).hexdigest()
+            for name, text in texts.items()} == GOLDEN_SHA256
+    assert yaml.safe_load(texts["three_topics"])["rosbag2_bagfile_information"][
+        "topics_with_message_count"][1]["topic_metadata"]["type_description_hash"] == ""
+
+
 # --------------------------------------------------------------------------- bags
 
 
@@ -302,6 +399,88 @@ def test_other_compressions(tmp_path: Path, compression: str) -> None:
     with (bag / f"{compression}_0.mcap").open("rb") as stream:
         chunks = make_reader(stream).get_summary().chunk_indexes
     assert {c.compression for c in chunks} == {"lz4" if compression == "lz4" else ""}
+
+
+def test_rosbag2s_default_no_compression_no_chunk_crc(tmp_path: Path) -> None:
+    """rosbag2 writes no compression and no chunk CRC by default; the writer offers that."""
+    plain = tmp_path / "plain"
+    sent = write_sample_bag(plain, {"/a": 200}, chunk_size=2048, compression="none",
+                            chunk_crc=False)
+    assert read_rosbags(plain) == sent and read_mcap(plain / "plain_0.mcap") == sent
+    chunks = chunk_records(plain / "plain_0.mcap")
+    assert len(chunks) > 2
+    assert {c.compression for c in chunks} == {""} and {c.uncompressed_crc for c in chunks} == {0}
+    default = tmp_path / "default"
+    write_sample_bag(default, {"/a": 200}, chunk_size=2048)
+    chunks = chunk_records(default / "default_0.mcap")
+    assert {c.compression for c in chunks} == {"zstd"} and 0 not in {c.uncompressed_crc
+                                                                      for c in chunks}
+
+
+def chunk_records(mcap_path: Path) -> list[Any]:
+    """Every Chunk record of a file, read linearly."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    with mcap_path.open("rb") as stream:
+        return [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
+
+
+def idl_only_prefix(tmp: Path) -> Path:
+    """An install prefix holding std_msgs/Header and builtin_interfaces/Time as .idl only."""
+    for type_name in ("std_msgs/msg/Header", "builtin_interfaces/msg/Time"):
+        source = find_interface_file(type_name, ".idl")
+        target = tmp / "share" / Path(*type_name.split("/")).with_suffix(".idl")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(source.read_text())
+    return tmp
+
+
+def test_a_type_without_msg_file_gets_rosbag2s_idl_definition(tmp_path: Path) -> None:
+    """As rosbag2's LocalMessageDefinitionSource: no .msg -> ros2idl, each file after IDL:."""
+    from mcap_recorder.writer import full_definition
+
+    prefix = idl_only_prefix(tmp_path / "prefix")
+    with pytest.raises(MessageDefinitionNotFoundError):
+        message_definition("std_msgs/msg/Header", [prefix])
+    definition = full_definition("std_msgs/msg/Header", [prefix])
+    header_idl = find_interface_file("std_msgs/msg/Header", ".idl").read_text()
+    time_idl = find_interface_file("builtin_interfaces/msg/Time", ".idl").read_text()
+    assert '#include "builtin_interfaces/msg/Time.idl"' in header_idl
+    assert definition.encoding == "ros2idl"
+    assert definition.text == (f"{SEP}\nIDL: std_msgs/msg/Header\n{header_idl}"
+                               f"\n{SEP}\nIDL: builtin_interfaces/msg/Time\n{time_idl}")
+    assert full_definition("std_msgs/msg/Header").encoding == "ros2msg"  # .msg first
+    with pytest.raises(MessageDefinitionNotFoundError):
+        full_definition("std_msgs/msg/Float64", [prefix])
+
+    bag = tmp_path / "idl"
+    with Rosbag2McapWriter(bag, definition_prefixes=[prefix]) as writer:
+        writer.add_topic(topic("/h", "std_msgs/msg/Header"))
+        for i in range(3):
+            stamp = make_msg(TYPESTORE, "builtin_interfaces/msg/Time", sec=i, nanosec=7)
+            data = cdr(TYPESTORE, "std_msgs/msg/Header", stamp=stamp, frame_id=f"f{i}")
+            writer.write("/h", data, 1_000 + i)
+    with (bag / "idl_0.mcap").open("rb") as stream:
+        (schema,) = make_reader(stream).get_summary().schemas.values()
+    assert schema.encoding == "ros2idl" and schema.data.decode() == definition.text
+    # rosbags 0.11.9 cannot parse the #include lines rosbag2 keeps in ros2idl schemas (so
+    # AnyReader refuses rosbag2's own IDL bags too); its IDL parser reads each part without them.
+    from rosbags.typesys import get_types_from_idl
+
+    store = get_typestore(Stores.EMPTY)
+    for part in schema.data.decode().split(f"{SEP}\n")[1:]:
+        header, idl = part.split("\n", 1)
+        assert header.startswith("IDL: ")
+        store.register(get_types_from_idl(re.sub(r"(?m)^#include.*$", "", idl)))
+    with (bag / "idl_0.mcap").open("rb") as stream:
+        raws = [m.data for _, _, m in make_reader(stream).iter_messages()]
+    frames = [store.deserialize_cdr(raw, "std_msgs/msg/Header").frame_id for raw in raws]
+    assert frames == ["f0", "f1", "f2"]
+    recover_bag(bag, force=True)  # a rewrite keeps the schema's encoding
+    with (bag / "idl_0.mcap").open("rb") as stream:
+        (schema,) = make_reader(stream).get_summary().schemas.values()
+    assert schema.encoding == "ros2idl"
 
 
 def test_empty_bag_is_valid(tmp_path: Path) -> None:

@@ -6,13 +6,16 @@ What a bag written here contains (the layout rosbag2 Jazzy's ``mcap`` storage pl
 see ``rosbag2_storage_mcap/src/mcap_storage.cpp``, ``rosbag2_storage/yaml.hpp`` and
 ``rosbag2_storage/qos.cpp``):
 
-- ``<dir>/<dir-name>_0.mcap``: header profile ``ros2``; one ``ros2msg`` schema per message type
-  whose data is the full definition text built like rosbag2's
-  ``LocalMessageDefinitionSource`` (see :func:`message_definition`); ``cdr`` channels with
-  metadata ``offered_qos_profiles`` (YAML list, v9 enum strings) and ``topic_type_hash``;
-  zstd (or lz4) compressed chunks of at most :data:`ROSBAG2_CHUNK_SIZE` bytes with message
-  indexes; at close a metadata record ``rosbag2`` / ``serialized_metadata``, chunk indexes,
-  statistics and the summary section.
+- ``<dir>/<dir-name>_0.mcap``: header profile ``ros2``; one schema per message type whose
+  data is the full definition text built like rosbag2's ``LocalMessageDefinitionSource``
+  (see :func:`full_definition`: ``ros2msg`` from the ``.msg`` files, ``ros2idl`` from the
+  ``.idl`` files for a type without ``.msg``); ``cdr`` channels with metadata
+  ``offered_qos_profiles`` (YAML list, v9 enum strings) and ``topic_type_hash``; chunks of at
+  most :data:`ROSBAG2_CHUNK_SIZE` bytes with message indexes; at close a metadata record
+  ``rosbag2`` / ``serialized_metadata``, chunk indexes, statistics and the summary section.
+- Chunks are zstd-compressed with a CRC by default: a choice of this package (smaller
+  bags, and a damaged chunk is detected). ``compression="none", chunk_crc=False`` writes
+  rosbag2's own default (no compression, no chunk CRC); ``lz4`` is offered too.
 - ``<dir>/metadata.yaml`` in the layout rosbag2 Jazzy writes (version 9).
 
 Crash safety (what is left after SIGKILL, OOM kill or a crash):
@@ -49,6 +52,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
+import yaml
 from mcap.data_stream import RecordBuilder
 from mcap.exceptions import EndOfFile
 from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
@@ -62,6 +66,7 @@ METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
 PROFILE = "ros2"
 SCHEMA_ENCODING = "ros2msg"
+IDL_SCHEMA_ENCODING = "ros2idl"
 MESSAGE_ENCODING = "cdr"
 LIBRARY = "mcap_recorder (mcap-python)"
 #: ``RMW_DURATION_INFINITE`` in nanoseconds; written as ``sec: 9223372036, nsec: 854775807``.
@@ -76,6 +81,8 @@ _PRIMITIVES = frozenset(
 )
 # Same expression as rosbag2's MSG_FIELD_TYPE_REGEX: the first word of a field line.
 _FIELD_TYPE_RE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
+# rosbag2's IDL_FIELD_TYPE_REGEX: the types an .idl file includes.
+_IDL_INCLUDE_RE = re.compile(r'(?:^|\n)#include\s+(?:"|<)([a-zA-Z0-9_/]+)\.idl(?:"|>)')
 _ROS_NAME = r"[a-zA-Z][a-zA-Z0-9_]*"
 _TYPE_RE = re.compile(rf"^({_ROS_NAME})/(?:({_ROS_NAME})/)?({_ROS_NAME})$")
 
@@ -146,6 +153,14 @@ def msg_dependencies(text: str, package: str) -> list[str]:
     return sorted(found)
 
 
+@dataclass(frozen=True)
+class MessageDefinition:
+    """A schema's data as rosbag2 stores it: ``encoding`` ``ros2msg`` or ``ros2idl``."""
+
+    encoding: str
+    text: str
+
+
 def message_definition(type_name: str, prefixes: Sequence[Path] | None = None) -> str:
     """Full ``ros2msg`` definition text of ``type_name`` as rosbag2 stores it in a schema.
 
@@ -153,23 +168,59 @@ def message_definition(type_name: str, prefixes: Sequence[Path] | None = None) -
     once, a newline, a line of 80 ``=``, ``MSG: pkg/Type`` and that type's ``.msg`` text.
     """
     prefixes = list(prefixes) if prefixes is not None else search_prefixes()
+    return _full_text(type_name, ".msg", prefixes)
+
+
+def full_definition(type_name: str, prefixes: Sequence[Path] | None = None) -> MessageDefinition:
+    """The schema of ``type_name``: ``ros2msg`` from ``.msg`` files, else ``ros2idl``.
+
+    As rosbag2's ``LocalMessageDefinitionSource::get_full_text``: when the type or one of its
+    dependencies has no ``.msg`` file, the whole definition is built from ``.idl`` files
+    instead, each one (the type's own too) preceded by a line of 80 ``=`` and
+    ``IDL: pkg/ns/Type``, the dependencies taken from the ``#include "pkg/ns/Type.idl"``
+    lines. :class:`MessageDefinitionNotFoundError` if neither exists.
+    """
+    prefixes = list(prefixes) if prefixes is not None else search_prefixes()
+    try:
+        return MessageDefinition(SCHEMA_ENCODING, _full_text(type_name, ".msg", prefixes))
+    except MessageDefinitionNotFoundError as no_msg:
+        try:
+            text = _full_text(type_name, ".idl", prefixes)
+        except MessageDefinitionNotFoundError:
+            raise no_msg from None
+        return MessageDefinition(IDL_SCHEMA_ENCODING, f"{_SEPARATOR}IDL: {type_name}\n{text}")
+
+
+def idl_dependencies(text: str) -> list[str]:
+    """Types an ``.idl`` text includes (``#include "pkg/msg/Type.idl"``), sorted, as rosbag2."""
+    return sorted(set(_IDL_INCLUDE_RE.findall(text)))
+
+
+def _full_text(type_name: str, suffix: str, prefixes: Sequence[Path]) -> str:
+    """The type's ``suffix`` file, then each dependency once (depth first) after a separator."""
+    label = "MSG" if suffix == ".msg" else "IDL"
     seen: set[str] = set()
     cache: dict[str, str] = {}
 
     def text_of(name: str) -> str:
         if name not in cache:
-            cache[name] = find_interface_file(name, ".msg", prefixes).read_text("utf-8")
+            cache[name] = find_interface_file(name, suffix, prefixes).read_text("utf-8")
         return cache[name]
+
+    def dependencies(name: str, text: str) -> list[str]:
+        if suffix == ".msg":
+            return msg_dependencies(text, split_type_name(name)[0])
+        return idl_dependencies(text)
 
     def expand(name: str, depth: int) -> str:
         if depth <= 0:
             raise BagError(f"message definition of {type_name} nests too deeply")
         text = text_of(name)
         parts = [text]
-        for dep in msg_dependencies(text, split_type_name(name)[0]):
+        for dep in dependencies(name, text):
             if dep not in seen:
                 seen.add(dep)
-                parts.append(f"\n{_SEPARATOR}MSG: {dep}\n")
+                parts.append(f"\n{_SEPARATOR}{label}: {dep}\n")
                 parts.append(expand(dep, depth - 1))
         return "".join(parts)
 
@@ -231,18 +282,27 @@ _PLAIN_RE = re.compile(r"^[A-Za-z0-9_/][A-Za-z0-9_./+-]*$")
 _YAML_WORDS = frozenset(("true", "false", "yes", "no", "on", "off", "null", "~", "y", "n"))
 
 
-def _scalar(value: Any) -> str:
-    """A YAML scalar as yaml-cpp would emit it for these (simple) values."""
-    if value is None:
-        return "~"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    text = str(value)
-    if _PLAIN_RE.match(text) and text.lower() not in _YAML_WORDS and not _is_number(text):
-        return text
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+class _MetadataDumper(yaml.SafeDumper):
+    """PyYAML in the layout rosbag2's yaml-cpp writes metadata.yaml in.
+
+    Block style, two spaces per level with sequences indented under their key, ``~`` for
+    null, and strings plain only when they are simple words (names, types, hashes),
+    otherwise double-quoted (``""`` for empty), as yaml-cpp does for these values.
+    """
+
+    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
+        super().increase_indent(flow, False)  # "key:\n  - item", never "key:\n- item"
+
+
+def _represent_str(dumper: yaml.SafeDumper, text: str) -> yaml.ScalarNode:
+    plain = (_PLAIN_RE.match(text) is not None and text.lower() not in _YAML_WORDS
+             and not _is_number(text)
+             and dumper.resolve(yaml.ScalarNode, text, (True, False)) == _STR_TAG)
+    return dumper.represent_scalar(_STR_TAG, text, style=None if plain else '"')
+
+
+def _represent_none(dumper: yaml.SafeDumper, _value: None) -> yaml.ScalarNode:
+    return dumper.represent_scalar("tag:yaml.org,2002:null", "~")
 
 
 def _is_number(text: str) -> bool:
@@ -253,46 +313,25 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def _yaml_lines(value: Any, indent: int) -> list[str]:
-    """Block-style YAML lines of a dict/list tree, two spaces per level like rosbag2's files."""
-    pad = " " * indent
-    if isinstance(value, Mapping):
-        lines: list[str] = []
-        for key, item in value.items():
-            if _is_block(item):
-                lines.append(f"{pad}{key}:")
-                lines += _yaml_lines(item, indent + 2)
-            else:
-                lines.append(f"{pad}{key}: {_inline(item)}")
-        return lines
-    lines = []
-    for item in value:
-        if _is_block(item):
-            sub = _yaml_lines(item, indent + 2)
-            sub[0] = f"{pad}- {sub[0][indent + 2:]}"
-            lines += sub
-        else:
-            lines.append(f"{pad}- {_inline(item)}")
-    return lines
-
-
-def _is_block(value: Any) -> bool:
-    return isinstance(value, (Mapping, list, tuple)) and len(value) > 0
-
-
-def _inline(value: Any) -> str:
-    if isinstance(value, Mapping):
-        return "{}"
-    if isinstance(value, (list, tuple)):
-        return "[]"
-    return _scalar(value)
+_STR_TAG = "tag:yaml.org,2002:str"
+_MetadataDumper.add_representer(str, _represent_str)
+_MetadataDumper.add_representer(type(None), _represent_none)
 
 
 def dump_yaml(value: Mapping[str, Any] | Sequence[Any]) -> str:
     """Serialise a metadata tree (dicts, lists, str, int, bool, None) as block YAML."""
-    if not _is_block(value):
-        return _inline(value) + "\n"
-    return "\n".join(_yaml_lines(value, 0)) + "\n"
+    tree = _plain_tree(value)
+    return yaml.dump(tree, Dumper=_MetadataDumper, default_flow_style=False, sort_keys=False,
+                     allow_unicode=True, width=2**31 - 1)
+
+
+def _plain_tree(value: Any) -> Any:
+    """Mappings as dicts and tuples as lists, which is all PyYAML's safe dumper knows."""
+    if isinstance(value, Mapping):
+        return {key: _plain_tree(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain_tree(item) for item in value]
+    return value
 
 
 def serialize_qos_profiles(profiles: Sequence[Mapping[str, Any]]) -> str:
@@ -483,6 +522,7 @@ class Rosbag2McapWriter:
         *,
         chunk_size: int = ROSBAG2_CHUNK_SIZE,
         compression: str = "zstd",
+        chunk_crc: bool = True,
         max_chunk_interval: float | None = None,
         crash_safe: bool = True,
         ros_distro: str = ROS_DISTRO,
@@ -491,6 +531,8 @@ class Rosbag2McapWriter:
     ) -> None:
         """Create ``bag_dir`` (absent or empty) and start ``<name>_0.mcap`` in it.
 
+        ``compression`` is ``zstd``, ``lz4`` or ``none`` and ``chunk_crc`` puts a CRC of each
+        chunk's data in it (``none`` and False are rosbag2's defaults; see the module doc).
         ``max_chunk_interval`` (seconds, wall clock) closes a chunk at least that often so that
         a crash loses little; ``crash_safe`` keeps the file valid at chunk boundaries and
         ``metadata.yaml`` current; ``file_stem`` overrides the file name's stem (default: the
@@ -512,6 +554,7 @@ class Rosbag2McapWriter:
             chunk_size=chunk_size,
             compression=_COMPRESSION[compression],
             index_types=IndexType.ALL,
+            enable_crcs=chunk_crc,
         )
         self._topics: dict[str, TopicInfo] = {}
         self._channel_ids: dict[str, int] = {}
@@ -544,17 +587,25 @@ class Rosbag2McapWriter:
     def closed(self) -> bool:
         return self._closed
 
-    def add_topic(self, topic: TopicInfo, definition: str | None = None) -> None:
-        """Register a topic (once); its schema is built from ``share/`` unless given."""
+    def add_topic(
+        self, topic: TopicInfo, definition: str | MessageDefinition | None = None
+    ) -> None:
+        """Register a topic (once); its schema is built from ``share/`` unless given.
+
+        A ``str`` definition is ``ros2msg`` text; a :class:`MessageDefinition` says its own
+        encoding (``ros2idl`` for a type that has only ``.idl`` files).
+        """
         self._check_open()
         if topic.name in self._topics:
             return
         if topic.type not in self._schema_ids:
-            text = definition if definition is not None else message_definition(
-                topic.type, self._prefixes
-            )
+            if definition is None:
+                definition = full_definition(topic.type, self._prefixes)
+            elif isinstance(definition, str):
+                definition = MessageDefinition(SCHEMA_ENCODING, definition)
             self._schema_ids[topic.type] = self._mcap.register_schema(
-                name=topic.type, encoding=SCHEMA_ENCODING, data=text.encode("utf-8")
+                name=topic.type, encoding=definition.encoding,
+                data=definition.text.encode("utf-8"),
             )
         self._channel_ids[topic.name] = self._mcap.register_channel(
             topic=topic.name,
@@ -712,31 +763,48 @@ def mcap_file_of(path: str | os.PathLike[str]) -> Path:
         raise BagError(f"no bag at {path}")
     if path.is_file():
         return path
-    from_yaml = mcap_from_metadata(path)
-    if from_yaml is not None:
-        return from_yaml
+    named = mcap_named_in_metadata(path)
+    if named is not None:
+        if named.is_file():
+            return named
+        others = sorted(p.name for p in path.glob("*.mcap"))
+        holds = f" (the directory holds {', '.join(others)})" if others else ""
+        raise BagError(f"{path / 'metadata.yaml'} names {named.name}, which is missing{holds}")
     files = sorted(path.glob("*.mcap"))
     if not files:
-        raise BagError(f"{path} is empty: no metadata.yaml and no .mcap file in it")
+        what = "an unreadable metadata.yaml" if (path / "metadata.yaml").exists() else \
+            "no metadata.yaml"
+        raise BagError(f"{path} is empty: {what} and no .mcap file in it")
     if len(files) > 1:
         raise BagError(f"{path} holds several .mcap files and no metadata.yaml naming them")
     return files[0]
 
 
-def mcap_from_metadata(bag_dir: Path) -> Path | None:
-    """The .mcap file that ``bag_dir/metadata.yaml`` names, if both exist."""
+def read_metadata_yaml(bag_dir: Path) -> dict[str, Any] | None:
+    """``rosbag2_bagfile_information`` of ``bag_dir/metadata.yaml``; None if absent or broken."""
     yaml_path = bag_dir / "metadata.yaml"
     if not yaml_path.is_file():
         return None
     try:
-        import yaml
-
         info = yaml.safe_load(yaml_path.read_text("utf-8"))["rosbag2_bagfile_information"]
-        name = Path(info["relative_file_paths"][0]).name
-    except Exception:  # a broken metadata.yaml: the .mcap file is looked for instead
+    except Exception:  # any broken file reads as none: callers look at the .mcap instead
         return None
-    candidate = bag_dir / name
-    return candidate if candidate.is_file() else None
+    return info if isinstance(info, dict) else None
+
+
+def mcap_named_in_metadata(bag_dir: Path) -> Path | None:
+    """The .mcap path that ``bag_dir/metadata.yaml`` names (it may be missing), or None."""
+    info = read_metadata_yaml(bag_dir)
+    try:
+        return bag_dir / Path(info["relative_file_paths"][0]).name  # type: ignore[index]
+    except (TypeError, KeyError, IndexError):
+        return None
+
+
+def mcap_from_metadata(bag_dir: Path) -> Path | None:
+    """The .mcap file that ``bag_dir/metadata.yaml`` names, if both exist."""
+    candidate = mcap_named_in_metadata(bag_dir)
+    return candidate if candidate is not None and candidate.is_file() else None
 
 
 def iter_intact_messages(
@@ -810,8 +878,6 @@ def _keep(record: object, result: ScanResult) -> bool:
 
 
 def _topic_from_channel(channel: Channel, schema: Schema) -> TopicInfo:
-    import yaml
-
     qos_text = channel.metadata.get("offered_qos_profiles", "")
     try:
         profiles = yaml.safe_load(qos_text) if qos_text else []
@@ -877,14 +943,12 @@ def recover_bag(
 
 def _yaml_matches(source: Path, scan: ScanResult) -> bool:
     """metadata.yaml beside ``source`` names it and has the scan's per-topic counts."""
-    import yaml
-
     if mcap_from_metadata(source.parent) != source:
         return False
     try:
-        info = yaml.safe_load((source.parent / "metadata.yaml").read_text("utf-8"))
+        info = read_metadata_yaml(source.parent)
         listed = {t["topic_metadata"]["name"]: t["message_count"]
-                  for t in info["rosbag2_bagfile_information"]["topics_with_message_count"]}
+                  for t in info["topics_with_message_count"]}  # type: ignore[index]
     except Exception:  # unreadable metadata.yaml: rewrite the bag
         return False
     counts = {c.topic: scan.counts.get(cid, 0) for cid, c in scan.channels.items()}
@@ -904,7 +968,8 @@ def _copy_intact(source: Path, scan: ScanResult, out: Rosbag2McapWriter) -> None
     """Channels first (all of them, even those whose messages were lost), then the messages."""
     for channel in scan.channels.values():
         schema = scan.schemas[channel.schema_id]
-        out.add_topic(_topic_from_channel(channel, schema), schema.data.decode("utf-8"))
+        definition = MessageDefinition(schema.encoding, schema.data.decode("utf-8"))
+        out.add_topic(_topic_from_channel(channel, schema), definition)
     second = ScanResult()
     for _, channel, message in iter_intact_messages(source, second):
         if out.has_topic(channel.topic):
