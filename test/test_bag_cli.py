@@ -1,4 +1,5 @@
-"""scripts/bag (bag.cli): info, plot, export --csv, recover, and its one-line errors."""
+"""scripts/bag: info, export --csv, recover (mcap_recorder.cli, generic), plot
+(swingup_studies.bag_plot, the paper's figures), and their one-line errors."""
 
 from __future__ import annotations
 
@@ -27,8 +28,9 @@ from mcap_recorder.writer import (
     search_prefixes,
     type_hash_from_share,
 )
+from swingup_studies import bag_plot
 
-SRC = ROOT / "src" / "swingup_controller"
+SRC = os.pathsep.join(str(ROOT / "src" / p) for p in ("mcap_recorder", "swingup_studies"))
 STATE = "swingup_interfaces/msg/ObjectState"
 COMMAND = "swingup_interfaces/msg/GripperCommand"
 # (phase, duration in steps) of the synthetic episode: IDLE, IMPACT, SWING, CATCH, BRAKE, DONE
@@ -36,9 +38,13 @@ EPISODE = [(0, 50), (1, 20), (2, 300), (3, 30), (4, 60), (5, 40)]
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """``scripts/bag`` without the shell wrapper: ``plot`` goes to the project's module."""
     env = dict(os.environ)
     env["PYTHONPATH"] = f"{SRC}{os.pathsep}{env.get('PYTHONPATH', '')}"
-    return subprocess.run([sys.executable, "-m", "mcap_recorder.cli", *args], env=env,
+    module = "mcap_recorder.cli"
+    if args and args[0] == "plot":
+        module, args = "swingup_studies.bag_plot", args[1:]
+    return subprocess.run([sys.executable, "-m", module, *args], env=env,
                           capture_output=True, text=True, timeout=120, check=False)
 
 
@@ -82,7 +88,8 @@ def episode_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
         store.register(get_types_from_msg(text, type_name))
     bag = tmp / "episode"
     with Rosbag2McapWriter(bag) as writer:
-        for topic, type_name in ((cli.STATE_TOPIC, STATE), (cli.COMMAND_TOPIC, COMMAND)):
+        for topic, type_name in ((bag_plot.STATE_TOPIC, STATE),
+                                 (bag_plot.COMMAND_TOPIC, COMMAND)):
             writer.add_topic(TopicInfo(topic, type_name, (qos_profile(),),
                                        hashes.get(type_name, "")), texts[type_name])
         step = 0
@@ -103,8 +110,8 @@ def _write_step(writer: Rosbag2McapWriter, store: Any, step: int, phase: int) ->
                      normal_force=2.0)
     command = make_msg(store, COMMAND, header=header, step=step, pivot_acceleration=1.5,
                        normal_force=2.5, phase=phase)
-    writer.write(cli.STATE_TOPIC, bytes(store.serialize_cdr(state, STATE)), ns)
-    writer.write(cli.COMMAND_TOPIC, bytes(store.serialize_cdr(command, COMMAND)), ns + 1000)
+    writer.write(bag_plot.STATE_TOPIC, bytes(store.serialize_cdr(state, STATE)), ns)
+    writer.write(bag_plot.COMMAND_TOPIC, bytes(store.serialize_cdr(command, COMMAND)), ns + 1000)
 
 
 # --------------------------------------------------------------------------- info
@@ -145,6 +152,31 @@ def test_info_on_a_killed_bag_then_recover(tmp_path: Path, capsys) -> None:
     assert (bag / "halfway_0.mcap.bak").exists()
     assert cli.main(["recover", str(bag)]) == 0
     assert "nothing to do" in capsys.readouterr().out
+
+
+def test_info_on_a_killed_bag_shows_the_distro_of_its_metadata_yaml(tmp_path: Path,
+                                                                    capsys) -> None:
+    """A killed bag has no rosbag2 metadata record yet; metadata.yaml says jazzy (issue 15)."""
+    bag = tmp_path / "killed"
+    writer = Rosbag2McapWriter(bag, chunk_size=1024)
+    writer.add_topic(TopicInfo("/a", "std_msgs/msg/Float64", (qos_profile(),)))
+    for i in range(300):
+        writer.write("/a", b"\x00\x01\x00\x00" + bytes(8), 1_000_000 * (i + 1))
+    writer.abort()
+    assert cli.main(["info", str(bag)]) == 0
+    out = capsys.readouterr().out
+    assert "Finalised:         no" in out and "ROS Distro:        jazzy" in out
+
+
+def test_info_says_which_file_metadata_yaml_names_and_misses(tmp_path: Path) -> None:
+    bag = tmp_path / "moved"
+    write_sample_bag(bag, {"/a": 5})
+    (bag / "moved_0.mcap").rename(tmp_path / "elsewhere.mcap")
+    assert_one_line_error(run_cli("info", str(bag)), "metadata.yaml names moved_0.mcap",
+                          "which is missing")
+    (tmp_path / "elsewhere.mcap").rename(bag / "other.mcap")
+    assert_one_line_error(run_cli("info", str(bag)), "which is missing",
+                          "the directory holds other.mcap")
 
 
 def test_info_of_a_lone_mcap_file(sample_bag: Path, capsys) -> None:
@@ -200,14 +232,15 @@ def test_plot_writes_one_png_with_four_panels(episode_bag: Path, tmp_path: Path)
 
 def test_plot_reads_the_series_and_the_phases(episode_bag: Path) -> None:
     view = cli.open_bag(episode_bag)
-    state, command = cli.read_plot_series(view, cli.STATE_TOPIC, cli.COMMAND_TOPIC)
+    state, command = bag_plot.read_plot_series(view, bag_plot.STATE_TOPIC,
+                                               bag_plot.COMMAND_TOPIC)
     total = sum(steps for _, steps in EPISODE)
     assert len(state.t) == len(command.t) == total
     assert state.t[0] == pytest.approx(20.0) and state.t[-1] == pytest.approx(20.0 + 0.001 * 499)
     assert state.values["theta"][10] == pytest.approx(0.02)
-    assert cli.phase_names(view, cli.COMMAND_TOPIC) == {
+    assert bag_plot.phase_names(view, bag_plot.COMMAND_TOPIC) == {
         0: "IDLE", 1: "IMPACT", 2: "SWING", 3: "CATCH", 4: "BRAKE", 5: "DONE", 6: "ABORTED"}
-    spans = cli.phase_spans(command.t, command.values["phase"])
+    spans = bag_plot.phase_spans(command.t, command.values["phase"])
     assert [phase for _, _, phase in spans] == [phase for phase, _ in EPISODE]
     assert spans[1][0] == pytest.approx(20.05) and spans[1][1] == pytest.approx(20.07)
 
@@ -218,8 +251,9 @@ def test_plot_without_the_swingup_topics_is_an_error(sample_bag: Path, tmp_path:
 
 
 def test_phase_spans_edges() -> None:
-    assert cli.phase_spans([0.0], [2.0]) == [(0.0, 0.0, 2)]
-    assert cli.phase_spans([0.0, 1.0, 2.0, 3.0], [1, 1, 2, 2]) == [(0.0, 2.0, 1), (2.0, 3.0, 2)]
+    assert bag_plot.phase_spans([0.0], [2.0]) == [(0.0, 0.0, 2)]
+    assert bag_plot.phase_spans([0.0, 1.0, 2.0, 3.0], [1, 1, 2, 2]) == [(0.0, 2.0, 1),
+                                                                        (2.0, 3.0, 2)]
 
 
 # --------------------------------------------------------------------------- export
@@ -267,3 +301,16 @@ def test_scripts_bag_wrapper(sample_bag: Path) -> None:
                             capture_output=True, text=True, timeout=120, check=False)
     assert result.returncode == 0, result.stderr
     assert "Messages:          620" in result.stdout
+
+
+def test_scripts_bag_plot_runs_the_projects_plot(episode_bag: Path, tmp_path: Path) -> None:
+    """The bag package has no plot of its own; ``scripts/bag plot`` runs swingup_studies'."""
+    if not (ROOT / "install" / "setup.bash").exists():
+        pytest.skip("scripts/_env.sh needs the built workspace (scripts/setup)")
+    assert "plot" not in cli.build_parser()._subparsers._group_actions[0].choices
+    out = tmp_path / "wrapped.png"
+    result = subprocess.run(["bash", str(ROOT / "scripts" / "bag"), "plot", str(episode_bag),
+                             "-o", str(out)], capture_output=True, text=True, timeout=120,
+                            check=False)
+    assert result.returncode == 0, result.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

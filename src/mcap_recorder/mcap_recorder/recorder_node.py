@@ -98,9 +98,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
-from swingup_core.params import ConfigError
-from swingup_core.ros_params import check_overrides_applied
-
+from .ros_args import OverrideError, check_overrides_applied
 from .writer import (
     ROSBAG2_CHUNK_SIZE,
     BagError,
@@ -352,7 +350,7 @@ class BagRecorder(Node):
         self._declare_parameters()
         try:
             check_overrides_applied(self, argv if argv is not None else sys.argv)
-        except ConfigError as err:
+        except OverrideError as err:
             raise BagError(str(err)) from None
         self._check_numbers()
         self._read_filters()
