@@ -1,8 +1,8 @@
 """``bag_recorder``: record every topic of the graph into rosbag2-compatible MCAP bags.
 
-Run: ``python -m mcap_recorder.recorder_node --ros-args -p use_sim_time:=true``
-(or ``-p bag_path:=bags/episode_001``). The bag format and its crash safety are described in
-:mod:`mcap_recorder.writer`.
+Run: ``python -m mcap_recorder.recorder_node`` (``ros2 run mcap_recorder bag_recorder``). It
+idles until asked for a bag on ``~/start``. The bag format and its crash safety are described
+in :mod:`mcap_recorder.writer`. Nothing here knows of any robot.
 
 What it does
     Every ``discovery_period`` s (steady clock, so it also runs while sim time is paused) it
@@ -13,54 +13,49 @@ What it does
     stamp the message and append it to a queue; a writer thread owns the MCAP file, so a slow
     disk or chunk compression never runs on the executor thread.
 
-Parameters (all read-only after start-up except ``bag_path``)
-    ``bag_path`` (string, ``""``): bag directory; ``""`` = ``<bag_root>/rosbag2_<date-time>``.
-    ``bag_root`` (string, ``bags``); ``record_on_start`` (bool, true): open a bag at start-up.
-    ``topics`` (string[], unset = all); ``topics_exclude`` (string[]); ``exclude_regex``
-    (string, full match); ``include_hidden_topics`` (bool, false).
-    ``discovery_period`` (s, 0.5); ``queue_depth`` (subscription depth, 500); ``max_queue``
-    (messages waiting for the writer before new ones are dropped, 200000); ``chunk_size``
-    (bytes, 786432 as rosbag2); ``compression`` (``zstd``, ``lz4``, ``none``);
-    ``max_chunk_interval`` (s, 1.0: a chunk is put on disk at least this often, which bounds
-    what a SIGKILL loses; 0 = only when full); ``executor`` (``events`` or ``single``);
-    ``nice`` (int, 0: niceness added at start-up, for a machine where the recorder must yield
-    to other work; it does not help the lockstep graph, which measured slightly slower with
-    5 than with 0 in four interleaved A/B runs); ``batch_period``
-    (s, 0.01: the executor takes the waiting messages once per period instead of waking for
-    each one, which costs the recording graph far less CPU per step; 0 = wake per message).
+Parameters (read-only; their defaults are the shipped ``config/recorder.yaml``, installed as
+``share/mcap_recorder/config/recorder.yaml``, so a node started without parameter files
+behaves as one started with it)
+    ``record_on_start`` (open ``<bag_root>/rosbag2_<date-time>`` at start-up, as
+    ``ros2 bag record`` would; the shipped file says false: idle until ``~/start``);
+    ``bag_root``; ``topics`` (string[], unset = all); ``topics_exclude`` (string[]);
+    ``exclude_regex`` (full match); ``include_hidden_topics``; ``discovery_period`` (s);
+    ``queue_depth`` (subscription depth); ``max_queue`` (messages waiting for the writer
+    before new ones are dropped); ``chunk_size`` (bytes, rosbag2's 786432); ``compression``
+    (``zstd``, ``lz4``, ``none``) and ``chunk_crc``: zstd with CRCs is this package's choice,
+    ``none`` without CRC is rosbag2's default; ``max_chunk_interval`` (s: a chunk is put on
+    disk at least this often, which bounds what a SIGKILL loses; 0 = only when full);
+    ``executor`` (``events`` or ``single``); ``nice``; ``batch_period`` (s: the executor
+    takes the waiting messages once per period instead of waking for each one; 0 = 1 ms);
+    ``idle_buffer`` (s: what an idle recorder keeps of what it received, for a start whose
+    floor lies in the past); ``liveliness_lease`` (s, of the status publisher).
 
 Timestamps
     ``log_time`` is the receive time on the node's time base: sim time under
-    ``use_sim_time:=true`` (read at start-up), system time otherwise. Sim time is the latest
+    ``use_sim_time`` (read at start-up), system time otherwise. Sim time is the latest
     ``/clock`` message this node's own raw ``/clock`` subscription received (reliable and deep,
     so it sees every tick in order; rclpy's TimeSource keeps only the newest tick and can skip
     some under load). Messages that arrive under sim time before the first ``/clock`` tick are
     held back and written, in arrival order, stamped with that first tick's time, never with
     0 (unlike rosbag2, which stamps them 0); only if the bag is closed before any tick came
-    are they written stamped 0, as there is no sim time to give them. ``/clock`` is
-    subscribed to for this even if the filters keep it out of the bag. ``publish_time`` is the
-    DDS source timestamp (the publisher's system clock, also under sim time, as rosbag2 records
-    it) with ``executor:=single``; rclpy's EventsExecutor (the default, far cheaper per message)
-    passes no message info, and ``publish_time`` is then ``log_time``.
+    are they written stamped 0. ``/clock`` is subscribed to for this even if the filters keep
+    it out of the bag. ``publish_time`` is the DDS source timestamp from the message info (the
+    publisher's system clock, also under sim time, as rosbag2's recorder writes it).
 
-Episodes (the interface for the supervisor)
-    - **Start / split**: set the parameter ``bag_path`` (string) through the node's standard
-      parameter service ``/bag_recorder/set_parameters`` (``rcl_interfaces/srv/SetParameters``).
-      The recorder finalises the bag being written, if any, and starts a new one at that path
-      (an empty string picks ``<bag_root>/rosbag2_YYYY_MM_DD-HH_MM_SS``). The service answers
-      ``successful=True`` only once the old bag is complete on disk and the new one open; it
-      answers ``successful=False`` with a reason if the path exists and is not an empty
-      directory or cannot be created (the current bag then goes on untouched).
-      :func:`split_request` builds the request.
-    - **Stop**: ``/bag_recorder/stop`` (``std_srvs/srv/Trigger``) finalises the current bag;
-      ``success=False`` if none was open. ``message`` is JSON:
-      ``{"bag_path", "message_count", "topics": {name: count}, "duration_ns", "starting_time_ns"}``.
-    - **Status**: ``/bag_recorder/status`` (``std_srvs/srv/Trigger``), ``success`` = recording,
-      ``message`` = JSON with ``recording``, ``bag_path``, ``message_count``, ``topics``,
-      ``committed_message_count`` (what is on disk in complete chunks), ``pending_before_clock``,
-      ``dropped`` (writer queue full), ``lost`` (per topic, samples DDS reports lost before
-      the recorder took them), ``skipped_topics``, ``error``.
-    The per-topic counts of a finished bag are in its ``metadata.yaml``.
+Services and status (``mcap_recorder_interfaces``)
+    - ``~/start`` (``StartBag``: path, start_time): finalise the bag being written, if any,
+      and start one at ``path`` (``""`` = ``<bag_root>/rosbag2_<date-time>``); refused, with
+      the reason, if the path exists and is not an empty directory. ``start_time`` (system
+      clock) is a publish-time floor: messages published before it are never written, and
+      those published since it that the idle recorder received in the last ``idle_buffer``
+      s go in first, so a bag started just after an event still holds its first messages
+      (0 = no floor, from now on). Asking again for the bag being written answers success.
+    - ``~/stop`` (``StopBag``): take what waits in the subscriptions, finalise, answer with
+      the path and message count; ``success`` false if no bag was being written.
+    - ``~/status`` (``RecorderStatus``, reliable, transient local, depth 1, liveliness
+      automatic with ``liveliness_lease``): published on every change (ready, start, stop,
+      each chunk put on disk with the count that now survives a kill, an error, shut down),
+      never per message. A client learns from its liveliness that the process died.
 
 Shutdown
     SIGINT, SIGTERM and SIGHUP stop spinning and finalise the open bag (summary, indexes,
@@ -71,7 +66,6 @@ Shutdown
 from __future__ import annotations
 
 import importlib
-import json
 import os
 import re
 import signal
@@ -85,33 +79,45 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rcl_interfaces.srv import SetParameters
+import yaml
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
-from std_srvs.srv import Trigger
+
+from mcap_recorder_interfaces.msg import RecorderStatus
+from mcap_recorder_interfaces.srv import StartBag, StopBag
 
 from .ros_args import OverrideError, check_overrides_applied
 from .writer import (
-    ROSBAG2_CHUNK_SIZE,
     BagError,
     BagStats,
+    MessageDefinition,
     Rosbag2McapWriter,
     TopicInfo,
-    message_definition,
+    full_definition,
     qos_profile,
+    search_prefixes,
     type_hash_from_share,
 )
 
 NODE_NAME = "bag_recorder"
 CLOCK_TOPIC = "/clock"
+DEFAULTS_FILE = "recorder.yaml"
+#: Parameters the shipped file must give (the one home of their defaults).
+REQUIRED = ("use_sim_time", "record_on_start", "bag_root", "exclude_regex",
+            "include_hidden_topics", "discovery_period", "queue_depth", "max_queue",
+            "chunk_size", "compression", "chunk_crc", "max_chunk_interval", "executor",
+            "batch_period", "nice", "idle_buffer", "liveliness_lease")
+#: A message on its way to the bag: (topic, log_time, publish_time, CDR data, sequence).
+_Item = tuple[str, int, int, bytes, int]
 
 # --------------------------------------------------------------------------- helpers
 
@@ -170,11 +176,29 @@ def default_bag_name(root: Path) -> Path:
     return candidate
 
 
-def split_request(bag_path: str | os.PathLike[str]) -> SetParameters.Request:
-    """Request for ``/bag_recorder/set_parameters`` that starts a new bag at ``bag_path``."""
-    request = SetParameters.Request()
-    request.parameters = [Parameter("bag_path", value=str(bag_path)).to_parameter_msg()]
-    return request
+def shipped_defaults() -> dict[str, Any]:
+    """The parameter values of the shipped ``recorder.yaml``: the one home of the defaults.
+
+    Looked for as ``share/mcap_recorder/config/recorder.yaml`` on the install prefixes (where
+    the package installs it), else in the source tree's ``config/``. A node started without
+    parameter files so behaves as one started with the shipped file.
+    """
+    candidates = [prefix / "share" / "mcap_recorder" / "config" / DEFAULTS_FILE
+                  for prefix in search_prefixes()]
+    candidates.append(Path(__file__).resolve().parents[3] / "config" / DEFAULTS_FILE)
+    for path in candidates:
+        if path.is_file():
+            try:
+                tree = yaml.safe_load(path.read_text("utf-8"))
+                return dict(tree["/**"]["ros__parameters"])
+            except (yaml.YAMLError, KeyError, TypeError) as err:
+                raise BagError(f"{path} is not a parameter file of the recorder: {err}") from None
+    raise BagError(f"no {DEFAULTS_FILE} (share/mcap_recorder/config) on the install prefixes")
+
+
+def time_msg_ns(stamp: Any) -> int:
+    """A ``builtin_interfaces/Time`` in ns."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 # --------------------------------------------------------------------------- writer thread
@@ -199,8 +223,10 @@ class BagWriterThread(threading.Thread):
     :class:`_Command`; one queue keeps messages and episode boundaries in order.
     """
 
-    def __init__(self, writer_options: dict[str, Any], logger: Any) -> None:
+    def __init__(self, writer_options: dict[str, Any], logger: Any,
+                 on_commit: Any = None) -> None:
         super().__init__(name="bag_writer", daemon=True)
+        self._on_commit = on_commit  # called (this thread) with the count after each chunk
         self.queue: deque[Any] = deque()
         self.wake = threading.Event()
         self._options = writer_options
@@ -236,7 +262,11 @@ class BagWriterThread(threading.Thread):
             busy = self._drain()
             if self._writer is not None and not self._writer.closed:
                 self._guarded(self._writer.maybe_flush)
-                self.committed_count = self._writer.committed_stats.message_count
+                committed = self._writer.committed_stats.message_count
+                if committed != self.committed_count:
+                    self.committed_count = committed
+                    if self._on_commit is not None:
+                        self._on_commit(committed)
             if self._stopping and not self.queue:
                 break
             if not busy:
@@ -347,6 +377,7 @@ class BagRecorder(Node):
 
     def __init__(self, argv: list[str] | None = None, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        self._defaults = shipped_defaults()
         self._declare_parameters()
         try:
             check_overrides_applied(self, argv if argv is not None else sys.argv)
@@ -355,34 +386,56 @@ class BagRecorder(Node):
         self._check_numbers()
         self._read_filters()
         self._lower_priority(int(self._param("nice")))
-        self._with_info = self._param("executor") != "events"
-        self._writer = BagWriterThread(self._writer_options(), self.get_logger())
-        self._writer.start()
         self._subs: dict[str, Any] = {}
-        self._topic_infos: dict[str, tuple[TopicInfo, str]] = {}
-        self._definitions: dict[str, str] = {}
+        self._callbacks: dict[str, Any] = {}
+        self._topic_infos: dict[str, tuple[TopicInfo, MessageDefinition]] = {}
+        self._definitions: dict[str, MessageDefinition] = {}
         self._skipped: dict[str, str] = {}
         self._counts: dict[str, int] = {}
-        self._pre_clock: list[tuple[str, int, bytes, int]] = []
+        # Messages received under sim time before the first /clock tick: (item, receive mono ns).
+        self._pre_clock: deque[tuple[_Item, int]] = deque()
+        # What an idle recorder received in the last idle_buffer s (receive mono ns last).
+        self._ring: deque[tuple[_Item, int]] = deque()
+        self._idle_ns = int(float(self._param("idle_buffer")) * 1e9)
+        self._poll_limit = int(self._param("queue_depth"))
         self._recording = False
+        self._floor_ns = 0
         self._bag_path: Path | None = None
         self._dropped = 0
+        self._before_floor = 0
         self._lost: dict[str, int] = {}
+        self._last_error: str | None = None
         # Sim time as this node last received it on /clock (ns); 0 until the first tick.
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._sim_now = 0
         self._drop_time_source_subscription()
-        self.create_service(Trigger, "~/stop", self._on_stop)
-        self.create_service(Trigger, "~/status", self._on_status)
+        self._status_pub = self.create_publisher(RecorderStatus, "~/status", self._status_qos())
+        self._writer = BagWriterThread(self._writer_options(), self.get_logger(),
+                                       on_commit=self._on_commit)
+        self._writer.start()
+        self.create_service(StartBag, "~/start", self._on_start)
+        self.create_service(StopBag, "~/stop", self._on_stop)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(self._param("discovery_period"), self.discover, clock=steady)
+        self.create_timer(self._param("discovery_period"), self._on_discovery_timer, clock=steady)
         if self._param("record_on_start"):
-            error = self.start_bag(self._param("bag_path"))
+            error = self.start_bag("", 0)
             if error:
                 self.shutdown()
                 raise BagError(error)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        else:
+            self._publish_status("ready")
         self.discover()
+
+    def _status_qos(self) -> QoSProfile:
+        """Latched for late joiners; its liveliness lease tells a client at once that this
+        process is gone (a SIGKILL leaves no goodbye), while DDS keeps asserting it for us
+        however busy this node's thread is."""
+        return QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+            liveliness=LivelinessPolicy.AUTOMATIC,
+            liveliness_lease_duration=Duration(seconds=float(self._param("liveliness_lease"))),
+        )
 
     def _drop_time_source_subscription(self) -> None:
         """Leave /clock to this node's own raw subscription (see the module doc).
@@ -402,28 +455,24 @@ class BagRecorder(Node):
     # -- parameters
 
     def _declare_parameters(self) -> None:
+        """Declare every parameter with the shipped file's value as its default."""
         fixed = ParameterDescriptor(read_only=True)
-        self.declare_parameter(
-            "bag_path", "", ParameterDescriptor(description="bag directory; set it to split")
-        )
-        for name, default in (
-            ("bag_root", "bags"),
-            ("record_on_start", True),
-            ("exclude_regex", ""),
-            ("include_hidden_topics", False),
-            ("discovery_period", 0.5),
-            ("queue_depth", 500),
-            ("max_queue", 200_000),
-            ("chunk_size", ROSBAG2_CHUNK_SIZE),
-            ("compression", "zstd"),
-            ("max_chunk_interval", 1.0),
-            ("executor", "events"),
-            ("batch_period", 0.01),
-            ("nice", 0),
-        ):
-            self.declare_parameter(name, default, fixed)
+        for name, value in self._defaults.items():
+            if name == "use_sim_time":
+                continue
+            self.declare_parameter(name, value, fixed)
         for name in ("topics", "topics_exclude"):
-            self.declare_parameter(name, Parameter.Type.STRING_ARRAY, fixed)
+            if not self.has_parameter(name):
+                self.declare_parameter(name, Parameter.Type.STRING_ARRAY, fixed)
+        missing = sorted(set(REQUIRED) - set(self._defaults))
+        if missing:
+            raise BagError(f"{DEFAULTS_FILE} lacks {', '.join(missing)}")
+        # use_sim_time is rclpy's own: declared already, from the command line/file if given
+        # there, else False; the shipped file's value then wins over rclpy's False.
+        overrides = getattr(self, "_parameter_overrides", {})
+        if "use_sim_time" in self._defaults and "use_sim_time" not in overrides:
+            self.set_parameters([Parameter("use_sim_time",
+                                           value=bool(self._defaults["use_sim_time"]))])
 
     def _check_numbers(self) -> None:
         """Refuse numeric parameters that would break the node later, with one line."""
@@ -431,6 +480,7 @@ class BagRecorder(Node):
             "discovery_period": (1e-3, 3600.0), "batch_period": (0.0, 1.0),
             "queue_depth": (1, 1_000_000), "max_queue": (1, 100_000_000),
             "chunk_size": (1, 2**31), "max_chunk_interval": (0.0, 3600.0), "nice": (0, 19),
+            "idle_buffer": (0.0, 600.0), "liveliness_lease": (0.05, 3600.0),
         }
         for name, (low, high) in limits.items():
             value = self._param(name)
@@ -484,37 +534,83 @@ class BagRecorder(Node):
         return {
             "chunk_size": int(self._param("chunk_size")),
             "compression": str(self._param("compression")),
+            "chunk_crc": bool(self._param("chunk_crc")),
             "max_chunk_interval": interval if interval > 0 else None,
         }
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        for param in params:
-            if param.name == "bag_path":
-                error = self.start_bag(param.value or "")
-                if error:
-                    return SetParametersResult(successful=False, reason=error)
-        return SetParametersResult(successful=True)
+    # -- status
+
+    def _publish_status(self, text: str = "", count: int | None = None) -> None:
+        msg = RecorderStatus()
+        msg.state = RecorderStatus.RECORDING if self._recording else RecorderStatus.IDLE
+        msg.path = str(self._bag_path) if self._recording and self._bag_path else ""
+        msg.message_count = sum(self._counts.values()) if count is None else int(count)
+        msg.text = text
+        self._status_pub.publish(msg)
+
+    def _on_commit(self, committed: int) -> None:
+        """A chunk reached the disk (writer thread): say how much survives a kill now."""
+        if self._recording:
+            self._publish_status("", committed)
+
+    def _on_discovery_timer(self) -> None:
+        error = self._writer.error
+        if error and error != self._last_error:
+            self._last_error = error
+            self._publish_status(f"bag writing failed, recording stopped: {error}")
+        self.discover()
 
     # -- episodes
 
-    def start_bag(self, path: str) -> str | None:
-        """Finalise the current bag (if any) and start one at ``path``; the error or None."""
-        target = Path(path) if path else default_bag_name(Path(self._param("bag_root")))
+    def start_bag(self, path: str, floor_ns: int) -> str | None:
+        """Start a bag at ``path`` (finalising the current one); the error or None.
+
+        ``floor_ns`` (system clock, 0 = none) is the publish-time floor: what the idle ring
+        buffer holds from it on goes into the new bag first, and nothing published before it
+        is written. Asking again for the bag being written is answered as done (idempotent:
+        a client may re-send a request whose answer was lost).
+        """
+        target = (Path(path) if path else default_bag_name(Path(self._param("bag_root"))))
+        target = target.expanduser().absolute()
+        if self._recording and target == self._bag_path:
+            return None
+        if self._recording:
+            self._drain()  # what reached this process before the split is the old bag's
         command = self._writer.request(_Command("open", target, list(self._topic_infos.values())))
         if command.result is not None:
             self.get_logger().info(f"bag finalised: {command.result['bag_path']}")
         if command.error:  # the bag being recorded, if any, goes on
             return f"cannot start bag {target}: {command.error}"
-        self._recording, self._bag_path = True, target
+        self._recording, self._bag_path, self._floor_ns = True, target, max(int(floor_ns), 0)
+        self._before_floor = 0
         # Cleared in place: the callbacks hold a reference to this dict.
         self._counts.clear()
         self._counts.update({name: 0 for name in self._topic_infos})
+        self._take_ring()
         self.get_logger().info(f"recording to {target}")
+        self._publish_status(f"recording to {target}")
         return None
 
+    def _take_ring(self) -> None:
+        """Into the new bag: what the idle recorder kept, published since the floor."""
+        ring, self._ring = self._ring, deque()
+        floor = self._floor_ns
+        if floor == 0:  # no floor: from now on
+            self._pre_clock.clear()
+            return
+        for item, _ in ring:
+            self._enqueue(item)
+        self._pre_clock = deque(e for e in self._pre_clock if e[0][2] >= floor)
+
     def stop_bag(self) -> dict[str, Any] | None:
-        """Finalise the current bag; its summary, or None if nothing was being recorded."""
+        """Finalise the current bag; its summary, or None if nothing was being recorded.
+
+        What waits in the subscriptions' queues is taken first, so the bag holds every
+        message that reached this process before the stop.
+        """
         was_recording = self._recording
+        if was_recording:
+            self._drain()
         self._flush_pre_clock(self._sim_now, final=True)
         self._set_stopped()
         command = self._writer.request(_Command("close"))
@@ -522,46 +618,84 @@ class BagRecorder(Node):
             self.get_logger().error(f"finalising the bag failed: {command.error}")
         if command.result is not None:
             self.get_logger().info(f"bag finalised: {command.result['bag_path']}")
+            self._publish_status(
+                f"finalised {command.result['bag_path']}: "
+                f"{command.result['message_count']} messages",
+                command.result["message_count"])
         return command.result if was_recording else None
+
+    def _drain(self) -> None:
+        """Take every message waiting in the DDS reader queues."""
+        self.poll()
+
+    @property
+    def subscriptions(self) -> Any:
+        """The subscriptions an executor may take from: not the recorded ones (see poll)."""
+        polled = set(map(id, self._subs.values())) if hasattr(self, "_subs") else set()
+        return (sub for sub in super().subscriptions if id(sub) not in polled)
+
+    def poll(self) -> int:
+        """Take what waits in every recorded topic's reader queue, in order of reception.
+
+        The recorded subscriptions are kept from the executor (see ``subscriptions``) and
+        taken here, once per ``batch_period``, because the message info (the DDS source
+        timestamp, rosbag2's publish_time) comes only with a take: rclpy's EventsExecutor
+        fails on two-argument raw callbacks (SystemError), and taking in batches costs far
+        less per message than an executor callback anyway. The batch is handled in the order
+        DDS received it (its reception timestamp), across topics, so each message gets the
+        sim time of the last /clock tick that arrived before it. At most ``queue_depth``
+        messages per topic per call, so a busy topic cannot hold the loop.
+        """
+        batch: list[tuple[int, int, str, bytes, dict[str, Any]]] = []
+        for name, sub in list(self._subs.items()):
+            for _ in range(self._poll_limit):
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                if taken is None:
+                    break
+                data, info = taken
+                batch.append((info.get("received_timestamp") or 0, len(batch), name, data, info))
+        batch.sort()
+        callbacks = self._callbacks
+        for _, _, name, data, info in batch:
+            callbacks[name](data, info)
+        return len(batch)
 
     def _set_stopped(self) -> None:
         self._recording = False
+        self._floor_ns = 0
         self._pre_clock.clear()
+        self._ring.clear()
 
     def shutdown(self) -> None:
         """Finalise and stop the writer thread (call once, before destroying the node)."""
+        if self._recording:
+            self._drain()
         self._flush_pre_clock(self._sim_now, final=True)
         self._recording = False
         self._writer.stop()
         self._writer.join()
-        if self._writer.final_summary is not None:
-            self.get_logger().info(f"bag finalised: {self._writer.final_summary['bag_path']}")
+        summary = self._writer.final_summary
+        if summary is not None:
+            self.get_logger().info(f"bag finalised: {summary['bag_path']}")
+        self._publish_status("shut down" + (f": finalised {summary['bag_path']}, "
+                                            f"{summary['message_count']} messages"
+                                            if summary else ""))
 
-    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+    def _on_start(self, request: StartBag.Request, response: StartBag.Response) -> Any:
+        error = self.start_bag(request.path, time_msg_ns(request.start_time))
+        response.success = error is None
+        response.message = error or ""
+        response.path = str(self._bag_path) if error is None and self._bag_path else ""
+        return response
+
+    def _on_stop(self, request: StopBag.Request, response: StopBag.Response) -> Any:
         summary = self.stop_bag()
         response.success = summary is not None
-        response.message = json.dumps(summary) if summary else "no bag was being recorded"
+        response.message = "" if summary else "no bag was being written"
+        response.path = summary["bag_path"] if summary else ""
+        response.message_count = summary["message_count"] if summary else 0
         return response
-
-    def _on_status(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        response.success = self._recording
-        response.message = json.dumps(self.status())
-        return response
-
-    def status(self) -> dict[str, Any]:
-        return {
-            "recording": self._recording,
-            "bag_path": str(self._bag_path) if self._bag_path else "",
-            "message_count": sum(self._counts.values()),
-            "topics": dict(self._counts),
-            "committed_message_count": self._writer.committed_count,
-            "pending_before_clock": len(self._pre_clock),
-            "dropped": self._dropped,
-            "lost": dict(self._lost),
-            "skipped_topics": dict(self._skipped),
-            "subscribed": sorted(self._subs),
-            "error": self._writer.error,
-        }
 
     # -- discovery
 
@@ -611,9 +745,10 @@ class BagRecorder(Node):
         )
         qos = adapted_qos([o.qos_profile for o in offers], int(self._param("queue_depth")))
         events = SubscriptionEventCallbacks(message_lost=self._make_lost_callback(name))
+        callback = self._make_callback(name, record)
+        self._callbacks[name] = callback
         self._subs[name] = self.create_subscription(
-            msg_class, name, self._make_callback(name, record), qos, raw=True,
-            event_callbacks=events,
+            msg_class, name, callback, qos, raw=True, event_callbacks=events,
         )
         if not record:
             return  # /clock only for stamping, excluded from the bag by the filters
@@ -622,56 +757,63 @@ class BagRecorder(Node):
         self._writer.post(_Command("topic", topics=[(info, definition)]))
         self.get_logger().debug(f"subscribed to {name} [{type_name}]")
 
-    def _definition(self, type_name: str) -> str:
+    def _definition(self, type_name: str) -> MessageDefinition:
         if type_name not in self._definitions:
-            self._definitions[type_name] = message_definition(type_name)
+            self._definitions[type_name] = full_definition(type_name)
         return self._definitions[type_name]
 
     # -- messages (hot path: keep it short, the writer thread does the rest)
 
     def _make_callback(self, topic: str, record_it: bool = True) -> Any:
-        """The subscription callback: stamp, queue, count. Nothing else runs per message.
+        """What :meth:`poll` does with each message: stamp, then queue (recording) or keep.
 
-        With the ``single`` executor rclpy passes the message info as a second argument and
-        ``publish_time`` is its DDS source timestamp; rclpy's EventsExecutor (``events``, the
-        default, several times cheaper per message) does not, and ``publish_time`` is then
-        ``log_time``. Under sim time this node's own ``/clock`` subscription sets the time.
+        ``publish_time`` is the take's DDS source timestamp (the publisher's system clock,
+        also under sim time, as rosbag2 records it); the start floor compares with it.
         """
         queue = self._writer.queue
         max_queue = int(self._param("max_queue"))
-        counts = self._counts
         sim_time = self._sim_time
         clock_topic = sim_time and topic == CLOCK_TOPIC
-        wall_ns = time.time_ns
+        wall_ns, mono_ns = time.time_ns, time.monotonic_ns
 
-        def record(data: bytes, publish_time: int, sequence: int) -> None:
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
             if clock_topic:
                 self._on_clock(data)
                 if not record_it:
                     return
-            if len(queue) >= max_queue or len(self._pre_clock) >= max_queue:
-                self._dropped += 1  # the writer cannot keep up (or no /clock ever came)
-                return
-            log_time = self._sim_now if sim_time else wall_ns()
-            if log_time == 0:
-                self._pre_clock.append((topic, publish_time, data, sequence))
-                return
-            queue.append((topic, log_time, publish_time or log_time, data, sequence))
-            counts[topic] = counts.get(topic, 0) + 1
+            received = wall_ns()
+            publish_time = info.get("source_timestamp") or received
+            item = (topic, self._sim_now if sim_time else received, publish_time, data,
+                    info.get("publication_sequence_number") or 0)
+            if sim_time and self._sim_now == 0:
+                self._hold(self._pre_clock, item, mono_ns(), max_queue)
+            elif not self._recording:
+                self._hold(self._ring, item, mono_ns(), max_queue)
+            elif len(queue) >= max_queue:
+                self._dropped += 1  # the writer cannot keep up
+            else:
+                self._enqueue(item)
 
-        def on_message_with_info(data: bytes, info: dict[str, Any]) -> None:
+        return on_message
+
+    def _enqueue(self, item: _Item) -> None:
+        """Into the bag being written, unless published before its floor."""
+        if item[2] < self._floor_ns:
+            self._before_floor += 1  # e.g. the previous episode's last state, late
+            return
+        self._writer.queue.append(item)
+        self._counts[item[0]] = self._counts.get(item[0], 0) + 1
+
+    def _hold(self, held: deque[tuple[_Item, int]], item: _Item, now: int, cap: int) -> None:
+        """Keep ``item`` while idle (or before the first tick): the last idle_buffer s only."""
+        if not self._recording and self._idle_ns == 0:
+            return
+        held.append((item, now))
+        while held and (len(held) > cap or (not self._recording and
+                                            now - held[0][1] > self._idle_ns)):
+            held.popleft()
             if self._recording:
-                record(
-                    data,
-                    info.get("source_timestamp") or 0,
-                    info.get("publication_sequence_number") or 0,
-                )
-
-        def on_message(data: bytes) -> None:
-            if self._recording:
-                record(data, 0, 0)
-
-        return on_message_with_info if self._with_info else on_message
+                self._dropped += 1
 
     def _make_lost_callback(self, topic: str) -> Any:
         """DDS says samples never reached this subscription (history overrun, best effort)."""
@@ -702,13 +844,17 @@ class BagRecorder(Node):
             self._flush_pre_clock(self._sim_now)
 
     def _flush_pre_clock(self, log_time: int, final: bool = False) -> None:
-        """Queue the held-back messages stamped ``log_time`` (0 only if ``final``)."""
+        """The held-back messages, stamped ``log_time`` (0 only if ``final``): into the bag
+        when recording, else into the idle ring."""
         if not self._pre_clock or (log_time == 0 and not final):
             return
-        held, self._pre_clock = self._pre_clock, []
-        for topic, publish_time, data, sequence in held:
-            self._writer.queue.append((topic, log_time, publish_time or log_time, data, sequence))
-            self._counts[topic] = self._counts.get(topic, 0) + 1
+        held, self._pre_clock = self._pre_clock, deque()
+        for (topic, _, publish_time, data, sequence), received in held:
+            item = (topic, log_time, publish_time, data, sequence)
+            if self._recording:
+                self._enqueue(item)
+            else:
+                self._ring.append((item, received))
 
 
 # --------------------------------------------------------------------------- main
@@ -738,9 +884,9 @@ def _make_executor(kind: str) -> Any:
 def main(args: list[str] | None = None) -> int:
     """Entry point; returns the process exit code.
 
-    Spins in the main thread, 0.1 s per call, so that the signal handlers (Python runs them
-    in the main thread, between two calls) are seen within 0.1 s; then finalises. One call
-    handles many events: far cheaper per message than ``spin_once``.
+    Spins in the main thread once per ``batch_period`` (services, timers), then takes the
+    recorded messages (:meth:`BagRecorder.poll`); the signal handlers (Python runs them in the
+    main thread, between two calls) are so seen within a period; then finalises.
     """
     stop = threading.Event()
     _install_signal_handlers(stop)
@@ -758,13 +904,11 @@ def main(args: list[str] | None = None) -> int:
     batch = float(node.get_parameter("batch_period").value)
     try:
         while not stop.is_set():
-            if batch > 0.0:
-                # Messages wait in the DDS reader queues (queue_depth deep) and are taken in
-                # one go: one wake-up of this process per period instead of one per message.
-                stop.wait(batch)
-                executor.spin_until_future_complete(idle, timeout_sec=0.0)
-            else:
-                executor.spin_until_future_complete(idle, timeout_sec=0.1)
+            # Messages wait in the DDS reader queues (queue_depth deep) and are taken in one
+            # go: one wake-up of this process per period instead of one per message.
+            stop.wait(batch if batch > 0.0 else 0.001)
+            executor.spin_until_future_complete(idle, timeout_sec=0.0)
+            node.poll()
     except ExternalShutdownException:
         pass
     finally:

@@ -319,18 +319,46 @@ _MetadataDumper.add_representer(type(None), _represent_none)
 
 
 def dump_yaml(value: Mapping[str, Any] | Sequence[Any]) -> str:
-    """Serialise a metadata tree (dicts, lists, str, int, bool, None) as block YAML."""
-    tree = _plain_tree(value)
-    return yaml.dump(tree, Dumper=_MetadataDumper, default_flow_style=False, sort_keys=False,
-                     allow_unicode=True, width=2**31 - 1)
+    """Serialise a metadata tree (dicts, lists, str, int, bool, None) as block YAML.
+
+    PyYAML's pure-Python emitter takes ~50-100 ms for a ten-topic metadata.yaml, and the
+    crash-safe writer rewrites that file after every chunk. Between two chunks only numbers
+    change (counts, times), and PyYAML writes an int as its plain digits whatever its value,
+    so the tree is emitted once per shape with each int as a numbered placeholder and the
+    numbers are put in afterwards: the same bytes as dumping the tree, at string-join cost.
+    """
+    numbers: list[int] = []
+    shape = _number_slots(value, numbers)
+    key = repr(shape)
+    parts = _TEMPLATES.get(key)
+    if parts is None:
+        text = yaml.dump(shape, Dumper=_MetadataDumper, default_flow_style=False,
+                         sort_keys=False, allow_unicode=True, width=2**31 - 1)
+        parts = _SLOT_RE.split(text)
+        if len(_TEMPLATES) >= 256:
+            _TEMPLATES.clear()
+        _TEMPLATES[key] = parts
+    out = list(parts)
+    for i in range(1, len(out), 2):  # odd parts are slot numbers
+        out[i] = str(numbers[int(out[i])])
+    return "".join(out)
 
 
-def _plain_tree(value: Any) -> Any:
-    """Mappings as dicts and tuples as lists, which is all PyYAML's safe dumper knows."""
+#: Placeholder for the n-th int of a tree: _SLOT_BASE + n, written as its digits.
+_SLOT_BASE = 10**40
+_SLOT_RE = re.compile(r"(?<![0-9])1(\d{40})(?![0-9])")
+_TEMPLATES: dict[str, list[str]] = {}
+
+
+def _number_slots(value: Any, numbers: list[int]) -> Any:
+    """The tree as plain dicts and lists, each int (not bool) replaced by a placeholder."""
     if isinstance(value, Mapping):
-        return {key: _plain_tree(item) for key, item in value.items()}
+        return {key: _number_slots(item, numbers) for key, item in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain_tree(item) for item in value]
+        return [_number_slots(item, numbers) for item in value]
+    if type(value) is int:
+        numbers.append(value)
+        return _SLOT_BASE + len(numbers) - 1
     return value
 
 
