@@ -1,110 +1,257 @@
-"""One bag per regrasp: the supervisor's side of the ``bag_recorder`` episode interface.
+"""One bag per regrasp: the supervisor's client of the ``bag_recorder`` (mcap_recorder).
 
-The recorder starts a bag at a path when its ``bag_path`` parameter is set (through its
-standard ``/bag_recorder/set_parameters`` service) and finalises it on
-``/bag_recorder/stop``; see :mod:`mcap_recorder.recorder_node`. Recording is
-best-effort for the regrasp: without a recorder the regrasp still runs and the response's
-``bag_path`` is empty, and the log says why.
+The supervisor's order per regrasp: ResetSim (its ``first_publish_time``) ->
+:meth:`EpisodeBags.start` (path, that time) -> the controller's goal -> the result and the
+simulator at rest -> :meth:`EpisodeBags.stop`. The recorder writes what was published from
+that time on, including what it received before the start (its idle ring buffer), so the
+bag holds the episode from the reset on, its first /clock tick included.
+
+Recording is best-effort for the regrasp. :meth:`start` raises :class:`BagStartError` with a
+one-line reason when no recorder answers (the regrasp goes on unrecorded). A recorder that
+dies mid-episode (SIGKILL leaves no goodbye) is noticed at once through the liveliness of its
+``/bag_recorder/status`` publisher, not at the end of a service timeout: :meth:`lost` then
+says why, and :meth:`stop` returns at once with ``complete=False``. A recorder started again
+is used by the next :meth:`start`.
 """
 
 from __future__ import annotations
 
-import json
+import contextlib
 import math
+import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.srv import SetParameters
+from builtin_interfaces.msg import Time
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from std_srvs.srv import Trigger
+from rclpy.qos import DurabilityPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
-from mcap_recorder.recorder_node import split_request
+from mcap_recorder_interfaces.msg import RecorderStatus
+from mcap_recorder_interfaces.srv import StartBag, StopBag
 from swingup_supervisor import service_call
 
 RECORDER = "/bag_recorder"
-WAIT_S = 5.0
-READY_WAIT_S = 10.0
+RECORDER_NODE = "bag_recorder"
+WAIT_S = 5.0  # for the start service to appear
+START_ANSWER_S = 30.0  # a start may first finalise a bag being written
+STOP_ANSWER_S = 60.0  # finalising writes the summary and indexes
+READY_WAIT_S = 10.0  # for a (re)started recorder to subscribe to the episode's topics
 #: What an episode bag must hold from its first message on.
-CORE_TOPICS = {"/clock", "/swingup/object_state", "/swingup/command", "/joint_states"}
+CORE_TOPICS = ("/clock", "/swingup/object_state", "/swingup/command", "/joint_states")
+#: The recorder's status publisher asserts liveliness within 1 s (config/recorder.yaml);
+#: this client accepts up to this lease before it calls the recorder gone.
+LIVELINESS_LEASE_S = 2.0
+
+
+class BagStartError(RuntimeError):
+    """No bag was started; the message is the one-line reason."""
+
+
+@dataclass(frozen=True)
+class StopResult:
+    """The episode's bag after :meth:`EpisodeBags.stop`."""
+
+    path: str  #: the bag directory ("" if none was open)
+    message_count: int  #: messages in it (the last count the recorder gave if incomplete)
+    complete: bool  #: finalised by the recorder (summary, indexes, metadata.yaml)
+    text: str  #: why not complete ("" if it is)
 
 
 class EpisodeBags:
-    def __init__(self, node: Node, bag_dir: str, enabled: bool, first_path: str = "") -> None:
+    """Start and stop the recorder's bags; watch the recorder between the two."""
+
+    def __init__(self, node: Node, bag_dir: str = "bags", enabled: bool = True,
+                 first_path: str = "") -> None:
         self.node = node
         self.bag_dir = Path(bag_dir)
         self.enabled = enabled
         self._next_path = first_path
-        self._open = False
+        self._lock = threading.Lock()
+        self._path = ""  # the open bag ("" if none)
+        self._stopping = False
+        self._lost: str | None = None
+        self._count = 0
+        self._alive = 0
         group = ReentrantCallbackGroup()
-        self._set = node.create_client(SetParameters, f"{RECORDER}/set_parameters",
-                                       callback_group=group)
-        self._stop = node.create_client(Trigger, f"{RECORDER}/stop", callback_group=group)
-        self._status = node.create_client(Trigger, f"{RECORDER}/status", callback_group=group)
-        self._ready = False
+        self._start = node.create_client(StartBag, f"{RECORDER}/start", callback_group=group)
+        self._stop = node.create_client(StopBag, f"{RECORDER}/stop", callback_group=group)
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         liveliness=LivelinessPolicy.AUTOMATIC,
+                         liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE_S))
+        events = SubscriptionEventCallbacks(liveliness=self._on_liveliness)
+        self._status_sub = node.create_subscription(
+            RecorderStatus, f"{RECORDER}/status", self._on_status, qos,
+            event_callbacks=events, callback_group=group)
 
-    def start(self, number: int, plan: Any) -> str:
-        """Start the bag of regrasp ``number``; returns its path, or "" when not recording."""
-        if not self.enabled:
-            return ""
+    # ---- the API the supervisor calls --------------------------------------------------
+    def start(self, path: Any, start_time_ns: Any) -> str:
+        """Start the episode's bag at ``path`` from ``start_time_ns`` (system clock, the
+        reset's first publish time; 0 = from now on). Returns the bag's path; raises
+        :class:`BagStartError` (one line) if no recorder answers or it refuses.
+
+        Deprecated form, for the supervisor before the typed protocol: ``start(number,
+        plan)`` names the bag itself and returns "" instead of raising.
+        """
+        if isinstance(path, int) and not isinstance(path, bool):
+            return self._start_legacy(path, start_time_ns)
+        if not self._start.wait_for_service(timeout_sec=WAIT_S):
+            raise BagStartError(f"no bag_recorder answers on {RECORDER}/start")
         self._await_subscriptions()
-        path = self._path(number, plan)
-        response = self._call(self._set, split_request(str(path)))
-        if response is None:
-            self.node.get_logger().warn(f"not recording regrasp {number}: no bag_recorder")
-            return ""
-        result = response.results[0] if response.results else None
-        if result is None or not result.successful:
-            why = result.reason if result is not None else "no answer"
-            self.node.get_logger().warn(f"not recording regrasp {number}: {why}")
-            return ""
-        self._open = True
-        return str(path)
+        request = StartBag.Request(path=str(path), start_time=_time_msg(int(start_time_ns)))
+        # A re-sent start of the same path is answered as done by the recorder: right after
+        # it (re)started, DDS can report the service before the reply path is matched.
+        response = service_call.call(self._start, request, "bag_recorder", WAIT_S,
+                                     START_ANSWER_S, attempts=2)
+        if isinstance(response, str):
+            raise BagStartError(response)
+        if not response.success:
+            raise BagStartError(f"the bag_recorder refused the bag: {response.message}")
+        with self._lock:
+            self._path, self._lost, self._count, self._stopping = response.path, None, 0, False
+        return response.path
 
-    def _await_subscriptions(self) -> None:
-        """Once: wait until the recorder subscribes to the episode's topics (it discovers
-        them periodically), so that the first bag does not miss the first states."""
-        if self._ready:
-            return
-        deadline = time.monotonic() + READY_WAIT_S
-        while time.monotonic() < deadline:
-            status = self._call(self._status, Trigger.Request())
-            subscribed = set(json.loads(status.message).get("subscribed", [])) if status else set()
-            if subscribed >= CORE_TOPICS:
-                time.sleep(0.5)  # and let DDS match the new readers to the publishers
-                self._ready = True
-                return
-            time.sleep(0.1)
-        self.node.get_logger().warn("the bag_recorder has not subscribed to "
-                                    f"{sorted(CORE_TOPICS)} yet; recording anyway")
-        self._ready = True
+    def stop(self) -> StopResult:
+        """Finalise the episode's bag (idempotent); returns at once if the recorder is gone."""
+        with self._lock:
+            path, lost = self._path, self._lost
+            if not path:
+                return StopResult("", 0, False, "no bag was open")
+            self._stopping = True
+        if lost is not None:
+            self._close()
+            return StopResult(path, self._count, False, lost)
+        result = self._call_stop(path)
+        self._close()
+        return result
+
+    def lost(self) -> str | None:
+        """Why the recorder stopped recording the open bag (it vanished), or None."""
+        with self._lock:
+            return self._lost if self._path else None
 
     @property
     def recording(self) -> bool:
-        """An episode bag is open."""
-        return self._open
+        """An episode bag is open (and the recorder was last seen writing it)."""
+        with self._lock:
+            return bool(self._path) and self._lost is None
 
-    def stop(self) -> None:
-        """Finalise the episode's bag (idempotent)."""
-        if self._open:
-            self._open = False
-            if self._call(self._stop, Trigger.Request()) is None:
-                self.node.get_logger().warn("the bag_recorder did not confirm the stop")
-
-    def _path(self, number: int, plan: Any) -> Path:
+    def path_for(self, number: int, plan: Any) -> str:
+        """Where regrasp ``number`` is recorded: the first path given once, then
+        ``<bag_dir>/regrasp_<date-time>_<number>_<from>_to_<goal>``."""
         if self._next_path:
             path, self._next_path = Path(self._next_path), ""
-            return path.resolve()
+            return str(path.resolve())
         stamp = time.strftime("%Y%m%d-%H%M%S")
         name = (f"regrasp_{stamp}_{number:04d}_{_deg(plan.theta_initial)}_to_"
                 f"{_deg(plan.theta_goal)}")
-        return (self.bag_dir / name).resolve()
+        return str((self.bag_dir / name).resolve())
 
-    def _call(self, client, request):
-        # A split finalises the previous bag first, which may take a moment.
-        response = service_call.call(client, request, "bag_recorder", WAIT_S, 60.0)
-        return None if isinstance(response, str) else response
+    def wait_ready(self, timeout_s: float = READY_WAIT_S) -> bool:
+        """Wait until the recorder subscribes to the episode's topics (a recorder that has
+        just started discovers them periodically); True if it has. Worth calling before
+        the reset: what is published before the recorder subscribes is never received."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self._subscribed():
+                return True
+            time.sleep(0.05)
+        return self._subscribed()
+
+    # ---- inside -----------------------------------------------------------------------
+    def _start_legacy(self, number: int, plan: Any) -> str:
+        if not self.enabled:
+            return ""
+        try:
+            return self.start(self.path_for(number, plan), 0)
+        except BagStartError as err:
+            self.node.get_logger().warn(f"not recording regrasp {number}: {err}")
+            return ""
+
+    def _call_stop(self, path: str) -> StopResult:
+        """StopBag, waited for until answered, the recorder lost, or STOP_ANSWER_S."""
+        try:
+            if not self._stop.wait_for_service(timeout_sec=WAIT_S):
+                return StopResult(path, self._count, False, "no bag_recorder answers on "
+                                  f"{RECORDER}/stop")
+            future = self._stop.call_async(StopBag.Request())
+            done = threading.Event()
+            future.add_done_callback(lambda _f: done.set())
+            deadline = time.monotonic() + STOP_ANSWER_S
+            while not done.wait(0.02):
+                why = self._lost or (time.monotonic() > deadline and
+                                     f"the bag_recorder did not answer the stop within "
+                                     f"{STOP_ANSWER_S:g} s")
+                if why:
+                    self._abandon(future)
+                    return StopResult(path, self._count, False, str(why))
+            if future.exception() is not None:
+                return StopResult(path, self._count, False,
+                                  f"the stop failed: {future.exception()!r}")
+            response = future.result()
+        except Exception as err:  # an rclpy error must not end the supervisor (issue 15)
+            return StopResult(path, self._count, False, f"the stop failed: {err!r}")
+        if not response.success:
+            return StopResult(path, self._count, False,
+                              f"the bag_recorder had no bag open: {response.message}")
+        return StopResult(response.path or path, int(response.message_count), True, "")
+
+    def _abandon(self, future: Any) -> None:
+        # Already answered or the client gone: nothing to undo.
+        with contextlib.suppress(Exception):
+            self._stop.remove_pending_request(future)
+
+    def _close(self) -> None:
+        with self._lock:
+            self._path, self._stopping = "", False
+
+    def _on_liveliness(self, info: Any) -> None:
+        """The status publisher's liveliness: a dead recorder drops out within the lease."""
+        self._alive = int(info.alive_count)
+        if int(info.alive_count_change) < 0 and self._alive == 0:
+            self._mark_lost("the bag_recorder vanished mid-episode (its status publisher "
+                            "lost liveliness); the bag ends at its last complete chunk")
+
+    def _on_status(self, msg: RecorderStatus) -> None:
+        with self._lock:
+            path, stopping = self._path, self._stopping
+        if not path or stopping:
+            return
+        if msg.state == RecorderStatus.RECORDING and msg.path == path:
+            self._count = int(msg.message_count)
+        elif msg.state == RecorderStatus.RECORDING:
+            self._mark_lost(f"the bag_recorder switched to another bag ({msg.path})")
+        else:
+            self._mark_lost(f"the bag_recorder stopped recording: {msg.text or 'idle'}")
+
+    def _mark_lost(self, reason: str) -> None:
+        with self._lock:
+            if self._path and not self._stopping and self._lost is None:
+                self._lost = reason
+                self.node.get_logger().warn(f"episode bag {self._path}: {reason}")
+
+    def _subscribed(self) -> bool:
+        for topic in CORE_TOPICS:
+            infos = self.node.get_subscriptions_info_by_topic(topic)
+            if not any(i.node_name == RECORDER_NODE for i in infos):
+                return False
+        return True
+
+    def _await_subscriptions(self) -> None:
+        if not self.wait_ready():
+            self.node.get_logger().warn(
+                f"the bag_recorder has not subscribed to {list(CORE_TOPICS)} yet; the bag "
+                "may miss the episode's first messages")
+
+
+def _time_msg(ns: int) -> Time:
+    ns = max(ns, 0)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def _deg(angle: float) -> str:
