@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from bag_checks import assert_finalised
 from conftest import ROOT, private_domain, ros_env
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -56,6 +57,7 @@ def mcap_counts(bag: Path) -> Counter:
 def test_independent_readers_agree_with_each_other_and_metadata(demo_bag) -> None:
     bag, result = demo_bag
     assert result["success"]
+    assert_finalised(bag)
     by_rosbags = {topic: len(msgs) for topic, msgs in rosbags_messages(bag).items()}
     by_mcap = mcap_counts(bag)
     assert by_rosbags == dict(by_mcap)

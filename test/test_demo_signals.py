@@ -10,7 +10,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-import yaml
+from bag_checks import assert_finalised
 from conftest import ROOT, private_domain, ros_env
 
 pytestmark = pytest.mark.ros
@@ -48,9 +48,6 @@ def test_signal_stops_everything_and_finalises_the_bag(sig, after_s, tmp_path: P
     assert not descendants(demo.pid)
     # Whatever was recorded is a finalised bag; nothing is half-written.
     if bag.exists() and any(bag.iterdir()):
-        meta = yaml.safe_load((bag / "metadata.yaml").read_text())
-        info = meta["rosbag2_bagfile_information"]
-        assert info["relative_file_paths"]
-        assert (bag / info["relative_file_paths"][0]).stat().st_size > 0
+        assert_finalised(bag)  # summary, footer and counts, not metadata.yaml alone
     if demo.returncode == 0:  # the regrasp may have finished before the signal
         assert "success" in out

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 import rclpy
-import yaml
+from bag_checks import assert_finalised, bag_metadata
 from conftest import ROOT, private_domain, ros_env
 from graph import Graph
 from graph_helpers import regrasp, start_graph
@@ -105,8 +105,9 @@ def request_async(node, theta_from: float, theta_to: float, pitch: float | None)
 
 
 def finalised(bag: str) -> dict:
-    meta = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())
-    return meta["rosbag2_bagfile_information"]
+    """The bag's metadata, once bag_checks.assert_finalised says it was really finalised."""
+    assert_finalised(Path(bag))
+    return bag_metadata(Path(bag))
 
 
 def kill_mid_swing(client_node, graph: Graph, watch: Watch, victim: str,

@@ -8,6 +8,7 @@ import json
 import subprocess
 
 import pytest
+from bag_checks import assert_finalised
 from conftest import ROOT, private_domain, ros_env
 
 pytestmark = pytest.mark.ros
@@ -26,4 +27,5 @@ def test_ten_regrasps_back_to_back_leak_nothing(tmp_path) -> None:
         assert row["rss_growth"] < 0.10, name
         assert row["fds"][1] <= row["fds"][0] and row["threads"][1] <= row["threads"][0], name
     assert len(list(tmp_path.glob("regrasp_*"))) == 10  # one finalised bag per regrasp
-    assert all((bag / "metadata.yaml").is_file() for bag in tmp_path.glob("regrasp_*"))
+    for bag in tmp_path.glob("regrasp_*"):
+        assert_finalised(bag)
