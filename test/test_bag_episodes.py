@@ -93,7 +93,11 @@ def test_a_killed_recorder_is_noticed_and_a_restarted_one_records_again(
     assert not sup.bags.recording
 
     start_recorder(nodes, "recorder_2")
-    second = sup.bags.start(tmp_path / "after_restart", time.time_ns())
+    from builtin_interfaces.msg import Time
+
+    now = time.time_ns()  # as ResetSim answers it: a Time
+    floor = Time(sec=now // 1_000_000_000, nanosec=now % 1_000_000_000)
+    second = sup.bags.start(tmp_path / "after_restart", floor)
     sup.publish(range(20))
     again = sup.bags.stop()
     assert again.complete, again.text

@@ -77,6 +77,7 @@ class EpisodeBags:
         self._lost: str | None = None
         self._count = 0
         self._alive = 0
+        self._since_ns = 0
         group = ReentrantCallbackGroup()
         self._start = node.create_client(StartBag, f"{RECORDER}/start", callback_group=group)
         self._stop = node.create_client(StopBag, f"{RECORDER}/stop", callback_group=group)
@@ -92,7 +93,8 @@ class EpisodeBags:
     # ---- the API the supervisor calls --------------------------------------------------
     def start(self, path: Any, start_time_ns: Any) -> str:
         """Start the episode's bag at ``path`` from ``start_time_ns`` (system clock, the
-        reset's first publish time; 0 = from now on). Returns the bag's path; raises
+        reset's first publish time, in ns or as the ``builtin_interfaces/Time`` ResetSim
+        answers with; 0 = from now on). Returns the bag's path; raises
         :class:`BagStartError` (one line) if no recorder answers or it refuses.
 
         Deprecated form, for the supervisor before the typed protocol: ``start(number,
@@ -103,7 +105,9 @@ class EpisodeBags:
         if not self._start.wait_for_service(timeout_sec=WAIT_S):
             raise BagStartError(f"no bag_recorder answers on {RECORDER}/start")
         self._await_subscriptions()
-        request = StartBag.Request(path=str(path), start_time=_time_msg(int(start_time_ns)))
+        floor = _as_ns(start_time_ns)
+        request = StartBag.Request(path=str(path), start_time=_time_msg(floor))
+        self._since_ns = time.time_ns()  # statuses published before this are stale
         # A re-sent start of the same path is answered as done by the recorder: right after
         # it (re)started, DDS can report the service before the reply path is matched.
         response = service_call.call(self._start, request, "bag_recorder", WAIT_S,
@@ -217,11 +221,13 @@ class EpisodeBags:
             self._mark_lost("the bag_recorder vanished mid-episode (its status publisher "
                             "lost liveliness); the bag ends at its last complete chunk")
 
-    def _on_status(self, msg: RecorderStatus) -> None:
+    def _on_status(self, msg: RecorderStatus, info: Any) -> None:
         with self._lock:
             path, stopping = self._path, self._stopping
         if not path or stopping:
             return
+        if int(info.get("source_timestamp") or 0) < self._since_ns:
+            return  # e.g. a restarted recorder's latched "ready", delivered late
         if msg.state == RecorderStatus.RECORDING and msg.path == path:
             self._count = int(msg.message_count)
         elif msg.state == RecorderStatus.RECORDING:
@@ -247,6 +253,13 @@ class EpisodeBags:
             self.node.get_logger().warn(
                 f"the bag_recorder has not subscribed to {list(CORE_TOPICS)} yet; the bag "
                 "may miss the episode's first messages")
+
+
+def _as_ns(stamp: Any) -> int:
+    """ns from an int or a ``builtin_interfaces/Time`` (ResetSim's first_publish_time)."""
+    if hasattr(stamp, "sec") and hasattr(stamp, "nanosec"):
+        return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return int(stamp)
 
 
 def _time_msg(ns: int) -> Time:
