@@ -3,11 +3,10 @@
 <package format="3">
   <name>mcap_recorder</name>
   <version>0.2.0</version>
-  <description>A generic rosbag2-compatible MCAP recorder node, writer and bag tools (info, export, recover). Knows nothing of the robot.</description>
+  <description>A generic rosbag2-compatible MCAP recorder node (typed start/stop services, status topic), writer and bag tools (info, export, recover). Knows nothing of the robot.</description>
   <maintainer email="swingup@example.com">swingup</maintainer>
   <license>Apache-2.0</license>
   <depend>rclpy</depend>
-  <depend>std_srvs</depend>
   <depend>mcap_recorder_interfaces</depend>
   <depend>python3-yaml</depend>
   <depend>mcap</depend>
