@@ -34,7 +34,7 @@ class Supervisor:
         rclpy.init(context=self.context)
         self.node = Node("episode_bags_test", context=self.context)
         self.float = self.node.create_publisher(Float64, "/test/float", QoSProfile(depth=1000))
-        self.bags = EpisodeBags(self.node, "unused")
+        self.bags = EpisodeBags(self.node)
         self.executor = MultiThreadedExecutor(num_threads=3, context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)

@@ -7,6 +7,7 @@
   <maintainer email="swingup@example.com">swingup</maintainer>
   <license>Apache-2.0</license>
   <depend>swingup_core</depend>
+  <exec_depend>mcap_recorder</exec_depend>
   <depend>swingup_sim</depend>
   <depend>swingup_controller</depend>
   <exec_depend>swingup_interfaces</exec_depend>

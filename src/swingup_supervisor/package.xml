@@ -11,6 +11,7 @@
   <depend>swingup_core</depend>
   <depend>swingup_controller</depend>
   <depend>std_srvs</depend>
+  <depend>mcap_recorder_interfaces</depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

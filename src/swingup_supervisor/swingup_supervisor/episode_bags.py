@@ -17,11 +17,9 @@ is used by the next :meth:`start`.
 from __future__ import annotations
 
 import contextlib
-import math
 import threading
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from builtin_interfaces.msg import Time
@@ -65,12 +63,8 @@ class StopResult:
 class EpisodeBags:
     """Start and stop the recorder's bags; watch the recorder between the two."""
 
-    def __init__(self, node: Node, bag_dir: str = "bags", enabled: bool = True,
-                 first_path: str = "") -> None:
+    def __init__(self, node: Node) -> None:
         self.node = node
-        self.bag_dir = Path(bag_dir)
-        self.enabled = enabled
-        self._next_path = first_path
         self._lock = threading.Lock()
         self._path = ""  # the open bag ("" if none)
         self._stopping = False
@@ -96,12 +90,7 @@ class EpisodeBags:
         reset's first publish time, in ns or as the ``builtin_interfaces/Time`` ResetSim
         answers with; 0 = from now on). Returns the bag's path; raises
         :class:`BagStartError` (one line) if no recorder answers or it refuses.
-
-        Deprecated form, for the supervisor before the typed protocol: ``start(number,
-        plan)`` names the bag itself and returns "" instead of raising.
         """
-        if isinstance(path, int) and not isinstance(path, bool):
-            return self._start_legacy(path, start_time_ns)
         if not self._start.wait_for_service(timeout_sec=WAIT_S):
             raise BagStartError(f"no bag_recorder answers on {RECORDER}/start")
         self._await_subscriptions()
@@ -110,10 +99,11 @@ class EpisodeBags:
         self._since_ns = time.time_ns()  # statuses published before this are stale
         # A re-sent start of the same path is answered as done by the recorder: right after
         # it (re)started, DDS can report the service before the reply path is matched.
-        response = service_call.call(self._start, request, "bag_recorder", WAIT_S,
-                                     START_ANSWER_S, attempts=2)
-        if isinstance(response, str):
-            raise BagStartError(response)
+        try:
+            response = service_call.call(self._start, request, "bag_recorder", WAIT_S,
+                                         START_ANSWER_S, attempts=2)
+        except service_call.CallError as err:
+            raise BagStartError(str(err)) from None
         if not response.success:
             raise BagStartError(f"the bag_recorder refused the bag: {response.message}")
         with self._lock:
@@ -145,17 +135,6 @@ class EpisodeBags:
         with self._lock:
             return bool(self._path) and self._lost is None
 
-    def path_for(self, number: int, plan: Any) -> str:
-        """Where regrasp ``number`` is recorded: the first path given once, then
-        ``<bag_dir>/regrasp_<date-time>_<number>_<from>_to_<goal>``."""
-        if self._next_path:
-            path, self._next_path = Path(self._next_path), ""
-            return str(path.resolve())
-        stamp = time.strftime("%Y%m%d-%H%M%S")
-        name = (f"regrasp_{stamp}_{number:04d}_{_deg(plan.theta_initial)}_to_"
-                f"{_deg(plan.theta_goal)}")
-        return str((self.bag_dir / name).resolve())
-
     def wait_ready(self, timeout_s: float = READY_WAIT_S) -> bool:
         """Wait until the recorder subscribes to the episode's topics (a recorder that has
         just started discovers them periodically); True if it has. Worth calling before
@@ -168,15 +147,6 @@ class EpisodeBags:
         return self._subscribed()
 
     # ---- inside -----------------------------------------------------------------------
-    def _start_legacy(self, number: int, plan: Any) -> str:
-        if not self.enabled:
-            return ""
-        try:
-            return self.start(self.path_for(number, plan), 0)
-        except BagStartError as err:
-            self.node.get_logger().warn(f"not recording regrasp {number}: {err}")
-            return ""
-
     def _call_stop(self, path: str) -> StopResult:
         """StopBag, waited for until answered, the recorder lost, or STOP_ANSWER_S."""
         try:
@@ -267,6 +237,3 @@ def _time_msg(ns: int) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def _deg(angle: float) -> str:
-    value = round(math.degrees(angle))
-    return f"m{-value}" if value < 0 else f"{value}"

@@ -407,6 +407,10 @@ class Supervisor(Node):
             f"{math.degrees(regrasp.theta_goal):.1f} deg at pitch "
             f"{math.degrees(regrasp.pitch):.1f} deg ({regrasp.pitch_reason})")
         wait = self.cfg.service_wait_wall_s
+        if self.cfg.record_episodes:
+            # What is published before the recorder subscribes is never received: a
+            # recorder that has just (re)started must see the topics before the reset.
+            self._recorder().wait_ready()
         try:
             reset = service_call.call(self.reset_client, ResetSim.Request(
                 theta_initial=regrasp.theta_initial, pitch=regrasp.pitch,
