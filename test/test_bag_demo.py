@@ -21,6 +21,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
+from swingup_controller.algorithm import Phase
+
 pytestmark = pytest.mark.ros
 
 
@@ -78,6 +80,10 @@ def test_the_bag_holds_every_step_of_the_episode(demo_bag) -> None:
     states = [m for _, m in msgs["/swingup/object_state"]]
     commands = [m for _, m in msgs["/swingup/command"]]
     episode = states[-1].episode
+    # An episode bag holds that episode only, from its reset on: no state of the episode
+    # before it (issue 15 item 1: the start-up episode's state used to lead the bag).
+    assert [s.episode for s in states] == [episode] * len(states)
+    assert states[0].step == 0
     steps = [s.step for s in states if s.episode == episode]
     # Every step from the reset (step 0) to the end, in order; repeats are re-publications
     # of a held state, never a gap.
@@ -99,8 +105,8 @@ def test_the_bag_holds_every_step_of_the_episode(demo_bag) -> None:
     log_times = [t for t, _ in msgs["/swingup/object_state"]]
     assert log_times == sorted(log_times)
     assert abs(log_times[-1] * 1e-9 - (stamps[-1][0] + stamps[-1][1] * 1e-9)) < 0.05
-    phases = [json.loads(m.data)["phase"] for _, m in msgs["/swingup/controller/phase"]]
-    assert phases[-1] == "DONE" and "SWING" in phases and "CATCH" in phases
+    phases = [m.phase for _, m in msgs["/swingup/controller/phase"]]
+    assert phases[-1] == Phase.DONE and Phase.SWING in phases and Phase.CATCH in phases
 
 
 def test_bag_cli_on_the_demo_bag(demo_bag, tmp_path: Path) -> None:
