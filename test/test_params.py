@@ -483,3 +483,12 @@ def test_the_harness_retries_nothing_and_deselects_slow_by_default(tmp_path: Pat
     assert _probe(tmp_path) == "1 failed, 1 deselected"
     assert _probe(tmp_path, SWINGUP_RERUNS="1") == "1 passed, 1 deselected, 1 rerun"
     assert _probe(tmp_path, SWINGUP_SLOW="1") == "1 failed, 1 passed"
+
+
+def test_the_readme_gives_the_measured_limit_ratios():
+    """Issue 15 item 6: the README's arm-limit figures are the measured ones of the paper's
+    first case (Simulator.stats: 1.41x the shoulder's effort, 3.11x the elbow's speed),
+    not the stale 1.7x / 3.5x."""
+    text = (ROOT / "README.md").read_text()
+    assert "1.7x" not in text and "3.5x the elbow" not in text
+    assert "1.41x the UR5 shoulder's" in text and "3.11x the elbow's velocity limit" in text
