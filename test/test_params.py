@@ -485,10 +485,25 @@ def test_the_harness_retries_nothing_and_deselects_slow_by_default(tmp_path: Pat
     assert _probe(tmp_path, SWINGUP_SLOW="1") == "1 failed, 1 passed"
 
 
-def test_the_readme_gives_the_measured_limit_ratios():
-    """Issue 15 item 6: the README's arm-limit figures are the measured ones of the paper's
-    first case (Simulator.stats: 1.41x the shoulder's effort, 3.11x the elbow's speed),
-    not the stale 1.7x / 3.5x."""
+def test_the_readme_gives_the_measured_limit_ratios(monkeypatch):
+    """Issue 15 item 6: the README's arm-limit figures of the paper's first case are the
+    ones the simulator measures (Simulator.stats), not stale ones (they said 1.7x / 3.5x)."""
+    import math
+    import re
+
+    from swingup_sim import simulator
+    from swingup_studies.headless import run_regrasp
+
+    seen = []
+    stats = simulator.Simulator.stats.fget
+    monkeypatch.setattr(simulator.Simulator, "stats",
+                        property(lambda sim: seen.append(stats(sim)) or seen[-1]))
+    row = run_regrasp(math.radians(80), math.radians(-110), pitch=math.radians(130))
+    assert row["outcome"] == "success"
+    effort = seen[-1].peak_torque[0] / seen[-1].effort_limit[0]  # shoulder
+    speed = seen[-1].peak_velocity[1] / seen[-1].velocity_limit[1]  # elbow
     text = (ROOT / "README.md").read_text()
-    assert "1.7x" not in text and "3.5x the elbow" not in text
-    assert "1.41x the UR5 shoulder's" in text and "3.11x the elbow's velocity limit" in text
+    said = re.search(r"needs ([\d.]+)x the UR5 shoulder's\s+effort limit and ([\d.]+)x "
+                     r"the elbow's velocity limit", text)
+    assert said is not None
+    assert float(said[1]) == round(effort, 2) and float(said[2]) == round(speed, 2)
