@@ -135,3 +135,18 @@ def test_assessment_margin_ranks():
     assert len(margins) > 10 and margins == sorted(margins, reverse=True)
     assert margins[0] == max(assess(D(0), D(100), psi, BAR, CFG).margin
                              for psi in candidates(CFG.pitch_step_rad))
+
+
+def test_the_rollout_swings_as_the_simulator_does_without_friction():
+    """The paper's law (18) on a frictionless bar (eq. 15) catches near the paper's 0.33 s
+    with about 0.62 m of pivot travel; the same law on the frictional model never settles
+    and swings metres, so a planner that always rolled out with friction refused the
+    paper's case under the simulator's friction_off profile (reach: the arm's 0.745 m)."""
+    paper = dataclasses.replace(CFG, law="paper")
+    reach = (-0.745, 0.745)
+    ok, why, code = check_pitch(D(80), D(-110), D(130), BAR, paper, reach=reach,
+                                friction=False)
+    assert ok and code == Reason.NONE, why
+    ok, why, code = check_pitch(D(80), D(-110), D(130), BAR, paper, reach=reach,
+                                friction=True)
+    assert not ok and code == Reason.TRAVEL, why

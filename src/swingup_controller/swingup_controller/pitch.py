@@ -23,8 +23,9 @@ Constraints, in the order checked (the first failure is the reason given):
    phi_dot = 0) and the regrasp stalls. This excludes goals within a few degrees of the
    bottom.
 5. Added (with ``rollout=True``): a closed-loop run of the controller on the fast model of
-   ``swingup_controller.rollout`` (friction on) must reach DONE, and the horizontal pivot
-   excursion from the start, x - x_0 including the brake, must stay within the arm's reach:
+   ``swingup_controller.rollout`` (with friction or without, ``friction``, as the simulator
+   has it) must reach DONE, and the horizontal pivot excursion from the start, x - x_0
+   including the brake, must stay within the arm's reach:
    +-``reach_limit_m`` by default (the simulator's UR5 at its default pivot has 0.37 m
    either way), or the (lowest, highest) x - x_0 the caller passes as ``reach`` (e.g. from
    ``Simulator.travel_limits`` and the start pivot).
@@ -167,12 +168,15 @@ def default_reach(cfg: ControllerConfig) -> Reach:
 
 
 def rollout(theta_o: float, theta_d: float, psi: float, bar: BarParams,
-            cfg: ControllerConfig, reach: Reach = (-math.inf, math.inf)) -> RolloutResult:
-    """Algorithm 1 on the fast model (friction on), from rest at theta_o to DONE/ABORTED.
+            cfg: ControllerConfig, reach: Reach = (-math.inf, math.inf),
+            friction: bool = True) -> RolloutResult:
+    """Algorithm 1 on the fast model, from rest at theta_o to DONE/ABORTED.
 
     Stops early once the pivot leaves ``reach`` = (lowest, highest) x - x_0, m.
+    ``friction`` must be the simulator's ``sim.friction_enabled``: the frictionless
+    swing (eq. 15) of the paper's law travels much farther than the damped one.
     """
-    plant = ModelPlant(bar, friction=True, period=cfg.control_period_s)
+    plant = ModelPlant(bar, friction=friction, period=cfg.control_period_s)
     plant.reset(theta_o, psi, theta_d)
     goal = RegraspGoal(plant.state.episode, theta_d, psi)
     controller = RegraspController(bar, cfg)
@@ -196,11 +200,11 @@ def _rollout_verdict(result: RolloutResult, reach: Reach) -> tuple[Reason, str, 
 
 def check_pitch(theta_o: float, theta_d: float, psi: float, bar: BarParams | None = None,
                 cfg: ControllerConfig | None = None, rollout_check: bool = True,
-                reach: Reach | None = None) -> PitchCheck:
+                reach: Reach | None = None, friction: bool = True) -> PitchCheck:
     """Whether ``psi`` (rad) is usable for theta_o -> theta_d (rad), and why (checks 1-5).
 
     ``reach``: the (lowest, highest) pivot x - x_0 (m) the arm allows from where the
-    regrasp starts; default +-``cfg.reach_limit_m``.
+    regrasp starts; default +-``cfg.reach_limit_m``. ``friction`` as for :func:`rollout`.
     """
     bar = bar or BarParams()
     cfg = cfg or ControllerConfig()
@@ -208,7 +212,7 @@ def check_pitch(theta_o: float, theta_d: float, psi: float, bar: BarParams | Non
     verdict = assess(theta_o, theta_d, psi, bar, cfg)
     if not verdict.ok or not rollout_check:
         return PitchCheck(verdict.ok, verdict.text, verdict.reason)
-    result = rollout(theta_o, theta_d, psi, bar, cfg, reach=reach)
+    result = rollout(theta_o, theta_d, psi, bar, cfg, reach=reach, friction=friction)
     reason, why, _ = _rollout_verdict(result, reach)
     return PitchCheck(reason == Reason.NONE, f"{verdict.text}; {why}", reason)
 
@@ -220,11 +224,11 @@ def candidates(step: float) -> list[float]:
 
 
 def select_pitch(theta_o: float, theta_d: float, bar: BarParams | None = None,
-                 cfg: ControllerConfig | None = None, reach: Reach | None = None
-                 ) -> PitchChoice:
+                 cfg: ControllerConfig | None = None, reach: Reach | None = None,
+                 friction: bool = True) -> PitchChoice:
     """A pitch (rad) for theta_o -> theta_d by the maximin criterion, or None and why.
 
-    ``reach`` as for :func:`check_pitch`.
+    ``reach`` as for :func:`check_pitch`, ``friction`` as for :func:`rollout`.
     """
     bar = bar or BarParams()
     cfg = cfg or ControllerConfig()
@@ -236,7 +240,7 @@ def select_pitch(theta_o: float, theta_d: float, bar: BarParams | None = None,
     failures: list[tuple[Reason, str]] = []
     passed = 0
     for verdict, psi in ranked[: cfg.pitch_rollouts]:
-        result = rollout(theta_o, theta_d, psi, bar, cfg, reach=reach)
+        result = rollout(theta_o, theta_d, psi, bar, cfg, reach=reach, friction=friction)
         reason, why, reach_margin = _rollout_verdict(result, reach)
         if reason != Reason.NONE:
             failures.append((reason, f"psi {math.degrees(psi):.1f} deg: {why}"))

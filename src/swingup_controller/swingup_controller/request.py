@@ -91,12 +91,15 @@ def plan(
     bar: BarParams,
     cfg: ControllerConfig,
     travel: Travel | None = None,
+    friction: bool = True,
 ) -> RegraspPlan:
     """Check a request and fill in the defaults; raises :class:`RequestError` with the reason.
 
     With ``travel`` (the arm's pivot range per pitch) the pitch is judged against the whole
     range, and the start of the pivot is placed so that the swing's predicted excursion
     fits in it; without it, against +-``cfg.reach_limit_m`` around the default start.
+    ``friction`` is the simulator's ``sim.friction_enabled``: the model rollouts must swing
+    as the simulator will, or a frictionless swing outgrows the travel planned for it.
     """
     theta_o = _angle("theta_initial", theta_initial)
     theta_d = _angle("theta_goal", theta_goal)
@@ -115,16 +118,17 @@ def plan(
     if travel is not None:
         lo, hi = travel(0.0 if math.isnan(pitch) else pitch)
         reach = (-(hi - lo), hi - lo)  # any start: only the width is a limit yet
-    psi, reason = _pitch(theta_o, theta_d, pitch, bar, tuned, reach)
-    pivot_x = math.nan if travel is None else _place(theta_o, theta_d, psi, bar, tuned, travel)
+    psi, reason = _pitch(theta_o, theta_d, pitch, bar, tuned, reach, friction)
+    pivot_x = math.nan if travel is None else _place(theta_o, theta_d, psi, bar, tuned, travel,
+                                                     friction)
     return RegraspPlan(theta_o, theta_d, psi, reason, gain, impact, tolerance, timeout,
                        pivot_x)
 
 
 def _place(theta_o: float, theta_d: float, psi: float, bar: BarParams,
-           cfg: ControllerConfig, travel: Travel) -> float:
+           cfg: ControllerConfig, travel: Travel, friction: bool) -> float:
     """Start x of the pivot centring the predicted excursion in the arm's range."""
-    lo, hi = rollout(theta_o, theta_d, psi, bar, cfg).pivot_excursion
+    lo, hi = rollout(theta_o, theta_d, psi, bar, cfg, friction=friction).pivot_excursion
     x_min, x_max = travel(psi)
     x_min, x_max = x_min + PLACEMENT_MARGIN_M, x_max - PLACEMENT_MARGIN_M
     need, room = hi - lo, x_max - x_min
@@ -140,16 +144,17 @@ def _tuned(cfg: ControllerConfig, gain: float, impact: float, tolerance: float,
 
 
 def _pitch(theta_o: float, theta_d: float, pitch: float, bar: BarParams,
-           cfg: ControllerConfig, reach: tuple[float, float] | None) -> tuple[float, str]:
+           cfg: ControllerConfig, reach: tuple[float, float] | None,
+           friction: bool) -> tuple[float, str]:
     if math.isnan(pitch):
-        choice = select_pitch(theta_o, theta_d, bar, cfg, reach=reach)
+        choice = select_pitch(theta_o, theta_d, bar, cfg, reach=reach, friction=friction)
         psi, reason = choice[0], choice[1]
         if psi is None:
             raise RequestError(f"no usable pitch for {_deg(theta_o)} -> {_deg(theta_d)}: "
                                f"{reason}", _code(choice, Reason.NO_PITCH))
         return psi, f"chosen automatically: {reason}"
     psi = pitch
-    check = check_pitch(theta_o, theta_d, psi, bar, cfg, reach=reach)
+    check = check_pitch(theta_o, theta_d, psi, bar, cfg, reach=reach, friction=friction)
     ok, reason = check[0], check[1]
     if not ok:
         fallback = Reason.PITCH_REFUSED if not assess(theta_o, theta_d, psi, bar, cfg).ok \

@@ -352,7 +352,8 @@ class Supervisor(Node):
                 regrasp = plan(request.theta_initial, request.theta_goal, request.pitch,
                                request.gain, request.impact, request.tolerance,
                                request.timeout, live.bar, live.ctrl,
-                               functools.partial(_travel, live))
+                               functools.partial(_travel, live),
+                               friction=live.sim.friction_enabled)
             except RequestError as exc:
                 return refused(exc.reason, str(exc))
             return self._run(regrasp, caller)
