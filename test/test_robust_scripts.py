@@ -8,6 +8,7 @@ it has done.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import multiprocessing
@@ -20,7 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from swingup_controller.config import ControllerConfig
 from swingup_controller.outcome import Reason
+from swingup_sim.config import SimConfig
 from swingup_sim.imperfections import Imperfections
 from swingup_studies import sweep
 from swingup_studies.headless import FIELDS, KINDS, LABELS, OUTCOMES, run_regrasp
@@ -248,22 +251,31 @@ def test_ctrl_c_in_the_parallel_map_raises_nothing_and_stops_the_workers():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
 
 
+def test_headless_plans_with_the_simulators_friction():
+    """friction_enabled=False with the paper's law (the friction_off profile): the plan's
+    rollout swings without friction as the simulator will, so the paper's case 1 runs and
+    catches near the paper's 0.33 s (it was refused for travel when planned with friction)."""
+    ctrl = dataclasses.replace(ControllerConfig(), law="paper")
+    sim = dataclasses.replace(SimConfig(), friction_enabled=False)
+    row = run_regrasp(math.radians(80), math.radians(-110), math.radians(130),
+                      sim_cfg=sim, ctrl_cfg=ctrl)
+    assert row["outcome"] == "success", row["reason"]
+    assert row["catch_time_s"] == pytest.approx(0.33, rel=0.10)
+
+
 def test_a_code_wins_over_the_sentence():
-    """The kind follows the code a refusal or a record carries; the sentence only fills in
-    while the planner and Algorithm 1 have no codes yet (headless' marked fallback)."""
+    """The kind follows the code a refusal or a record carries, never its words: a record
+    whose sentence names another failure, or none with no code, is not read."""
     from types import SimpleNamespace
 
     from swingup_controller.request import RequestError
     from swingup_studies.headless import failure_code, refusal_code
 
-    assert failure_code(SimpleNamespace(reason_code=Reason.CLAMP_LOST),
-                        "timeout: no catch within 3 s") == Reason.CLAMP_LOST
-    assert failure_code(SimpleNamespace(reason="linear slip at t = 0.2 s"),
-                        "linear slip at t = 0.2 s") == Reason.LINEAR_SLIP
-    refused = RequestError("pitch 110.0 deg cannot regrasp: (26) fails")
-    refused.reason = Reason.TRAVEL  # a code, as sup's RequestError will carry
+    assert failure_code(SimpleNamespace(reason=Reason.CLAMP_LOST,
+                                        text="timeout: no catch within 3 s")) == Reason.CLAMP_LOST
+    assert failure_code(SimpleNamespace(text="linear slip at t = 0.2 s")) == Reason.OTHER
+    refused = RequestError("pitch 110.0 deg cannot regrasp: (26) fails", Reason.TRAVEL)
     assert refusal_code(refused) == Reason.TRAVEL
-    assert refusal_code(RequestError("pitch 110.0 deg: (26) fails")) == Reason.SAME_SIDE
 
 
 def test_the_default_out_dir_is_under_swingup_root_else_the_current_dir(monkeypatch):

@@ -18,8 +18,8 @@ request, in one process, for sweeps and benchmarks (``scripts/sweep``,
 3. Judge on the simulator's *true* state: ``success`` is DONE with the bar within
    ``SUCCESS_ANGLE`` of the goal, slower than ``SUCCESS_RATE``, and no linear slip (as
    test_ctrl_grid); anything else is ``failed``. Why is a reason code (``reason_code``,
-   labelled ``kind`` by :data:`LABELS`), never read from the sentence once the planner and
-   Algorithm 1 give codes.
+   labelled ``kind`` by :data:`LABELS`), the code the planner or Algorithm 1
+   gives, never read from the sentence.
 
 Times are sim times; nothing here measures wall-clock time.
 """
@@ -129,7 +129,7 @@ def _plan_cached(theta_o: float, theta_d: float, pitch: float | None, bar: BarPa
     psi = math.nan if pitch is None else pitch
     try:
         return plan(theta_o, theta_d, psi, math.nan, math.nan, math.nan, math.nan, bar,
-                    cfg, travel_function(sim_cfg))
+                    cfg, travel_function(sim_cfg), friction=sim_cfg.friction_enabled)
     except RequestError as exc:
         return exc  # kept whole: its sentence and its reason code
 
@@ -156,64 +156,23 @@ def _simulator(bar: BarParams, sim_cfg: SimConfig) -> Simulator:
 
 
 def code_of(source: Any) -> Reason | None:
-    """The reason code ``source`` (a RequestError, a Record, a RolloutResult) carries, if any.
-
-    TEMPORARY (issue 16): until pure's and sup's codes are merged, no attribute name is
-    fixed yet, so the first of these that holds a ``Reason`` is taken; then this becomes
-    that one attribute.
-    """
-    for name in ("reason_code", "code", "reason"):
-        value = getattr(source, name, None)
-        if isinstance(value, Reason):
-            return value
-    return None
-
-
-# ---- TEMPORARY fallback (issue 16), only where no code exists yet: delete from here ...
-#: (needle, code) of a planner's refusal, first match wins (pitch.check_pitch's order).
-_REFUSAL_SENTENCES = (
-    ("nothing to regrasp", Reason.NOTHING_TO_REGRASP),
-    ("horizontal pivot travel", Reason.TRAVEL),
-    ("expected pivot excursion", Reason.TRAVEL),
-    ("no usable pitch", Reason.NO_PITCH),
-    ("neither (23) nor (25)", Reason.ENERGY_GAP),
-    ("(24)", Reason.GOAL_NEAR_UPRIGHT),
-    ("(26) fails", Reason.SAME_SIDE),
-    ("cannot break the bar free", Reason.NO_BREAKAWAY),
-    ("could stick short", Reason.WOULD_STICK),
-    ("model rollout does not finish", Reason.ROLLOUT_FAILS),
-)
-#: (needle, code) of Algorithm 1's abort reasons, first match wins.
-_FAILURE_SENTENCES = (
-    ("timeout: no catch", Reason.NO_CATCH),
-    ("timeout: not at rest", Reason.NOT_SETTLED),
-    ("linear slip", Reason.LINEAR_SLIP),
-    ("clamp lost", Reason.CLAMP_LOST),
-    ("slipped during the brake", Reason.CLAMP_LOST),
-    ("singular reach", Reason.WORKSPACE),
-    ("lost state", Reason.LOST_STATE),
-)
-
-
-def _code_from_sentence(text: str, table: tuple[tuple[str, Reason], ...],
-                        default: Reason) -> Reason:
-    return next((code for needle, code in table if needle in text), default)
-# ---- ... to here once RequestError and Record carry their codes.
+    """The reason code ``source`` carries in its ``reason`` (a RequestError, Algorithm 1's
+    Record, a RolloutResult, a PitchCheck/PitchChoice), None if it has none."""
+    value = getattr(source, "reason", None)
+    return value if isinstance(value, Reason) else None
 
 
 def refusal_code(exc: RequestError) -> Reason:
-    """Why the planner refused: its code (the sentence only while it has none)."""
+    """Why the planner refused: the code its RequestError carries."""
     code = code_of(exc)
-    return code if code is not None else _code_from_sentence(
-        str(exc), _REFUSAL_SENTENCES, Reason.PITCH_REFUSED)
+    return code if code is not None else Reason.PITCH_REFUSED
 
 
-def failure_code(source: Any, text: str) -> Reason:
-    """Why Algorithm 1 aborted: the code of its record (``source``; the sentence ``text``
-    only while it has none)."""
+def failure_code(source: Any) -> Reason:
+    """Why Algorithm 1 aborted: the code of its record (``source``); OTHER without one,
+    never guessed from the words."""
     code = code_of(source)
-    return code if code is not None else _code_from_sentence(
-        text, _FAILURE_SENTENCES, Reason.OTHER)
+    return code if code is not None else Reason.OTHER
 
 
 def _row(theta_o: float, theta_d: float, estimator: str, code: Reason,
@@ -318,7 +277,7 @@ def run_regrasp(
     try:
         result = run(controller, plant, goal, limit, observer=watch)
         phase, reason = result.phase, result.text
-        code = (failure_code(controller.record, reason) if phase == Phase.ABORTED
+        code = (failure_code(controller.record) if phase == Phase.ABORTED
                 else Reason.NO_CATCH)  # not DONE either: cut at ``limit``
     except WorkspaceError as exc:  # the simulator's: the arm left its workspace
         phase, reason, code = Phase.ABORTED, f"workspace: {exc}", Reason.WORKSPACE
