@@ -15,7 +15,6 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SimStatus.msg"
   "srv/Regrasp.srv"
   "srv/ResetSim.srv"
-  "srv/ArmController.srv"
   "action/Regrasp.action"
   "action/ExecuteRegrasp.action"
   DEPENDENCIES std_msgs builtin_interfaces action_msgs

@@ -64,7 +64,7 @@ ACTIVE = (Phase.IMPACT, Phase.SWING, Phase.CATCH, Phase.BRAKE)
 
 @dataclass(frozen=True)
 class RegraspGoal:
-    """One regrasp (swingup_interfaces/srv/ArmController); None, NaN or 0 = config default."""
+    """One regrasp (the goal of action/ExecuteRegrasp); None, NaN or 0 = config default."""
 
     episode: int
     theta_goal: float

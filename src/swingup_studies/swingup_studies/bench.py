@@ -414,17 +414,25 @@ class RosGraph:
         self.ros = Ros(self.domain, f"bench_{name}")
         self.events: list[tuple[int, dict]] = []  # (DDS source stamp ns, phase event)
         self.cpu_at: dict[str, dict[str, float]] = {}
-        from std_msgs.msg import String
+        from swingup_interfaces.msg import ControllerPhase
+        from swingup_sim.config import SimConfig
 
+        # Steps from the phases' sim stamps: one lockstep step per control period (the
+        # bench keeps the shipped control_dt).
+        self.control_dt = SimConfig().control_dt
+        # The publisher keeps depth 1; a deeper queue here loses no change between spins.
         self.ros.node.create_subscription(
-            String, "/swingup/controller/phase", self._on_phase, _reliable(50, latched=True))
+            ControllerPhase, "/swingup/controller/phase", self._on_phase,
+            _reliable(50, latched=True))
 
     def _on_phase(self, msg, info) -> None:
-        with contextlib.suppress(ValueError):
-            event = json.loads(msg.data)
-            self.events.append((info["source_timestamp"], event))
-            if event.get("phase") in ("IMPACT", "DONE", "ABORTED"):  # CPU of the stepping
-                self.cpu_at[event["phase"]] = self.cpu()
+        from swingup_controller.algorithm import Phase
+
+        event = {"phase": Phase(msg.phase).name, "episode": msg.episode,
+                 "t": msg.stamp.sec + msg.stamp.nanosec * 1e-9}
+        self.events.append((info["source_timestamp"], event))
+        if event["phase"] in ("IMPACT", "DONE", "ABORTED"):  # CPU of the stepping
+            self.cpu_at[event["phase"]] = self.cpu()
 
     def regrasp(self, case=PAPER_CASE, timeout: float = 120.0) -> dict[str, Any]:
         """One regrasp through the supervisor; its step rate from the phase events."""
@@ -449,8 +457,10 @@ class RosGraph:
         start, end = self._event("IMPACT"), self._event("DONE", "ABORTED")
         out = {"success": result["success"], "message": result["message"],
                "wall_call_s": wall_call}
-        if start is not None and end is not None and end[1]["step"] > start[1]["step"]:
-            steps = end[1]["step"] - start[1]["step"]
+        steps = 0
+        if start is not None and end is not None and end[1]["episode"] == start[1]["episode"]:
+            steps = round((end[1]["t"] - start[1]["t"]) / self.control_dt)
+        if steps > 0:
             if result["success"]:
                 wall = (end[0] - start[0]) * 1e-9
                 out.update(steps=steps, wall_s=wall, steps_per_s=steps / wall)
