@@ -347,7 +347,7 @@ def test_a_node_started_with_no_file_holds_the_shipped_values(node: str, bare_no
     ("simulator", "marker_decimation", 0, "marker_decimation must be >= 1"),
     ("simulator", "imperfections.latency_s", -1.0, "latency_s must be a finite number >= 0"),
     ("supervisor", "stall_wall_s", -1.0, "stall_wall_s must be a finite number > 0"),
-    ("supervisor", "feedback_every", 0, "feedback_every must be >= 1"),
+    ("supervisor", "service_wait_wall_s", 0.0, "service_wait_wall_s must be a finite number > 0"),
 ])
 def test_every_node_refuses_a_bad_value_at_run_time(node: str, name: str, value: Any,
                                                     reason: str, bare_nodes,
