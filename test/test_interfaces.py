@@ -20,6 +20,21 @@ from swingup_interfaces.srv import Regrasp, ResetSim
 PEER = [sys.executable, str(ROOT / "test" / "peers" / "interface_peer.py")]
 
 
+def test_the_built_package_holds_exactly_the_listed_interfaces() -> None:
+    """What imports is what CMakeLists.txt generates: a build from before an interface
+    was deleted (srv/ArmController, issue 16) keeps its generated module importable until
+    swingup_interfaces is built from clean (rm -rf build/ install/swingup_interfaces)."""
+    import importlib
+    import re
+
+    listed = re.findall(r'"(msg|srv|action)/(\w+)\.\1"',
+                        (ROOT / "src" / "swingup_interfaces" / "CMakeLists.txt").read_text())
+    for kind in ("msg", "srv", "action"):
+        module = importlib.import_module(f"swingup_interfaces.{kind}")
+        built = {name for name in dir(module) if name[0].isupper() and "_" not in name}
+        assert built == {name for k, name in listed if k == kind}, kind
+
+
 def test_generated_types_have_the_contract_fields() -> None:
     state = ObjectState()
     for field in ("header", "step", "theta", "theta_dot", "phi", "phi_dot", "psi", "energy",
