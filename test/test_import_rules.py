@@ -109,8 +109,6 @@ def test_the_tree_is_read():
     assert "swingup_controller.algorithm" in _closure("swingup_studies.headless")
 
 
-@pytest.mark.xfail(strict=True, reason="mcap_recorder.recorder_node imports swingup_core's "
-                   "params and ros_params (bag is moving it off them, issue 16)")
 def test_the_bag_package_imports_no_swingup_module():
     assert _violations(_package("mcap_recorder"), SWINGUP) == []
 
