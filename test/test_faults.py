@@ -242,3 +242,20 @@ def test_twenty_clients_at_once_one_is_accepted(tmp_path: Path) -> None:
     assert len(refused) == 19
     assert all(r["reason"] == "BUSY" and "busy" in r["message"] for r in refused)
     assert math.isfinite(accepted[0]["catch_time_s"])
+
+
+@pytest.mark.kills
+def test_recorder_killed_mid_swing(client_node, graph, watch, tmp_path: Path) -> None:
+    """Issue 15 item 2: the recorder SIGKILLed mid-episode. The recorder is not in the
+    control loop, so the regrasp finishes, and its answer says the episode was not
+    recorded; the supervisor keeps serving, and a restarted recorder records the next
+    regrasp. (Before: the supervisor waited 60 s, then died with an RCLError.)"""
+    result = kill_mid_swing(client_node, graph, watch, "bag_recorder", (80.0, -110.0, 130.0))
+    assert result["success"], result
+    assert result["recorded"] is False, result
+    assert "not recorded" in result["message"], result["message"]
+    assert process(graph, "supervisor").alive()
+    graph.start("bag_recorder", name="bag_recorder_1", params=[f"bag_root:={tmp_path / 'bags'}"])
+    again = regrasp(client_node, -80.0, 110.0, 130.0)
+    assert again["success"] and again["recorded"], again
+    assert finalised(again["bag"])["message_count"] > 0
