@@ -152,10 +152,16 @@ def test_publishes_clock_joints_markers_and_ignores_stale_commands(client: Node,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     client.create_subscription(UInt64, "/swingup/sim/ignored_commands",
                                lambda m: got["ignored"].append(m.data), latched)
-    nodes(NODE, "sim", env=_env())
+    # Step 20's markers come from a lockstep step: the start-up publish (step 0) goes out
+    # before this client is matched (volatile: lost or not, as discovery goes), and with
+    # the default decimation (33) the next markers came only from the watchdog's safe stop,
+    # stepping past 20 on its own. No watchdog here: only this test's answers step.
+    nodes([*NODE, "-p", "simulator:marker_decimation:=20",
+           "-p", "simulator:command_timeout:=600.0"], "sim", env=_env())
     driver = LockstepDriver(client, 20)
     assert spin_until(client, driver.done, 60)
-    assert spin_until(client, lambda: got["markers"] and got["clock"] and got["joints"], 10)
+    assert spin_until(client, lambda: got["markers"] and got["joints"] and got["clock"]
+                      and got["clock"][-1].clock.nanosec >= 20_000_000, 10)
     joints = got["joints"][-1]
     assert list(joints.name) == ["shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
                                  "bar_joint"]
