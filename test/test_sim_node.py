@@ -203,8 +203,9 @@ def test_reset_service_starts_a_new_episode(client: Node, nodes) -> None:
 
 def test_safe_stop_when_the_commands_stop_mid_swing(client: Node, nodes) -> None:
     # Node-prefixed: a plain -p loses against sim.yaml's node-specific entries.
-    nodes([*NODE, "-p", "simulator:command_timeout:=0.3"], "sim", env=_env())
     statuses = _statuses(client)
+    nodes([*NODE, "-p", "simulator:command_timeout:=0.3"], "sim", env=_env())
+    _until_idle(client, statuses)
     driver = LockstepDriver(client, 100, command=lambda k: (10.0, 0.5))
     assert spin_until(client, driver.done, 60)
     moving = driver.last
@@ -229,6 +230,12 @@ def _statuses(client: Node) -> list[SimStatus]:
     return statuses
 
 
+def _until_idle(client: Node, statuses: list[SimStatus]) -> None:
+    """Wait for the new simulator's IDLE status before anything steps it: the status is
+    latched (depth 1), so a subscription matched only after RUNNING would never see IDLE."""
+    assert spin_until(client, lambda: statuses and statuses[-1].state == SimStatus.IDLE, 60)
+
+
 def test_status_idle_running_at_rest_and_the_reset_first_publish_time(client: Node,
                                                                       nodes) -> None:
     """SimStatus on change only: IDLE until the episode moves, RUNNING from its first step,
@@ -243,6 +250,7 @@ def test_status_idle_running_at_rest_and_the_reset_first_publish_time(client: No
     client.create_subscription(ObjectState, "/swingup/object_state", on_state, QOS)
     # No watchdog in this test: the DONE below comes from the test, however late.
     nodes([*NODE, "-p", "simulator:command_timeout:=600.0"], "sim", env=_env())
+    _until_idle(client, statuses)
     driver = LockstepDriver(client, 5, command=lambda k: (0.0, 100.0))
     assert spin_until(client, driver.done, 60)
     # The status is another topic: it may arrive after the states (a DDS resend).
@@ -275,6 +283,7 @@ def test_held_with_the_fault_at_the_workspace_edge(client: Node, nodes) -> None:
     statuses = _statuses(client)
     # No watchdog: a slow answer from this process must not end the run before the edge.
     nodes([*NODE, "-p", "simulator:command_timeout:=600.0"], "sim", env=_env())
+    _until_idle(client, statuses)
     driver = LockstepDriver(client, 5000, command=lambda k: (10.0, 100.0))
     assert spin_until(client, lambda: statuses and statuses[-1].state == SimStatus.HELD, 120)
     held = statuses[-1]

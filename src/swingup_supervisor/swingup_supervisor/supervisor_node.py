@@ -234,6 +234,31 @@ class Liveness:
         return time.monotonic() - self.answered > self.stall_s
 
 
+class GoalSafeActionClient(ActionClient):
+    """rclpy 7.1's ActionClient, without its lost-goal-response race.
+
+    ``send_goal_async`` sends the request and only then registers the goal's future; on a
+    multi-threaded executor the response can be taken in between, on another thread, and
+    is then dropped ("Ignoring unexpected goal response"): the controller has accepted and
+    runs the goal, but the supervisor never learns it (seen in test_fuzz under load). Here
+    a goal response is processed only once a send in flight has registered its future.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._sending = threading.Lock()
+
+    def send_goal_async(self, *args: Any, **kwargs: Any):
+        with self._sending:
+            return super().send_goal_async(*args, **kwargs)
+
+    async def execute(self, taken_data):
+        if taken_data.get("goal") is not None:
+            with self._sending:
+                pass  # the send that this answers has registered its future
+        return await super().execute(taken_data)
+
+
 class Supervisor(Node):
     def __init__(self) -> None:
         super().__init__("supervisor")
@@ -260,7 +285,7 @@ class Supervisor(Node):
                        for node in (CONTROLLER, SIMULATOR)}
         self.pings = {node: client(GetParameters, f"{node}/get_parameters")
                       for node in (CONTROLLER, SIMULATOR)}
-        self.execute = ActionClient(self, ExecuteRegrasp, EXECUTE_ACTION,
+        self.execute = GoalSafeActionClient(self, ExecuteRegrasp, EXECUTE_ACTION,
                                     callback_group=answers)
         self.create_subscription(SimStatus, STATUS_TOPIC, self._on_status, LATCHED,
                                  callback_group=MutuallyExclusiveCallbackGroup())
