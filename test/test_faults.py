@@ -249,8 +249,17 @@ def test_recorder_killed_mid_swing(client_node, graph, watch, tmp_path: Path) ->
     """Issue 15 item 2: the recorder SIGKILLed mid-episode. The recorder is not in the
     control loop, so the regrasp finishes, and its answer says the episode was not
     recorded; the supervisor keeps serving, and a restarted recorder records the next
-    regrasp. (Before: the supervisor waited 60 s, then died with an RCLError.)"""
-    result = kill_mid_swing(client_node, graph, watch, "bag_recorder", (80.0, -110.0, 130.0))
+    regrasp. (Before: the supervisor waited 60 s, then died with an RCLError.) The graph is
+    not frozen here (that would trip the simulator's watchdog): the kill lands on SWING,
+    hundreds of lockstep steps before the episode's end, when its bag is stopped."""
+    both = [client_node, watch.node]
+    before = watch.episode()
+    future = request_async(client_node, 80.0, -110.0, 130.0)
+    assert spin_both(both, lambda: any(p.episode > before and p.phase == GripperCommand.SWING
+                                       for p in watch.phases), 60), "no swing"
+    process(graph, "bag_recorder").proc.send_signal(signal.SIGKILL)
+    assert spin_both(both, future.done, 60), "the supervisor never answered"
+    result = as_dict(future.result())
     assert result["success"], result
     assert result["recorded"] is False, result
     assert "not recorded" in result["message"], result["message"]

@@ -206,8 +206,11 @@ class EpisodeBags:
             self._mark_lost(f"the bag_recorder stopped recording: {msg.text or 'idle'}")
 
     def _mark_lost(self, reason: str) -> None:
+        # Also while a stop is in flight: a recorder killed just before the stop is seen
+        # only when its liveliness lease runs out, and the stop must then end at once
+        # instead of waiting STOP_ANSWER_S for an answer that cannot come.
         with self._lock:
-            if self._path and not self._stopping and self._lost is None:
+            if self._path and self._lost is None:
                 self._lost = reason
                 self.node.get_logger().warn(f"episode bag {self._path}: {reason}")
 
