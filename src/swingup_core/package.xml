@@ -7,6 +7,7 @@
   <maintainer email="swingup@example.com">swingup</maintainer>
   <license>Apache-2.0</license>
   <depend>rclpy</depend>
+  <depend>mcap_recorder</depend>
   <depend>python3-numpy</depend>
   <depend>python3-yaml</depend>
   <depend>pinocchio</depend>

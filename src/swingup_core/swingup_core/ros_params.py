@@ -16,6 +16,7 @@ from typing import Any, TypeVar
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 
+from mcap_recorder import ros_args
 from swingup_core.params import ConfigError, build
 
 T = TypeVar("T")
@@ -131,51 +132,17 @@ def init_or_exit(node_name: str, args: list[str] | None = None) -> None:
         raise SystemExit(2) from None
 
 
-def command_line_overrides(argv: list[str]) -> list[tuple[str, str]]:
-    """``(name, value)`` of every ``-p``/``--param name:=value`` inside ``--ros-args``."""
-    found, inside, i = [], False, 0
-    while i < len(argv):
-        arg = argv[i]
-        if arg == "--ros-args":
-            inside = True
-        elif arg == "--":
-            inside = False
-        elif inside and arg in ("-p", "--param") and i + 1 < len(argv):
-            name, sep, value = argv[i + 1].partition(":=")
-            if sep:
-                found.append((name, value))
-            i += 1
-        i += 1
-    return found
-
-
 def check_overrides_applied(node: Node, argv: list[str]) -> None:
     """:class:`ConfigError` if a command-line ``-p`` value did not reach the node.
 
     rcl drops, without a word, a ``-p`` value whose type differs from the value a parameter
-    file gave the same name (``-p controller.gain:=abc`` left Gamma at the file's 80):
-    compare each override with what the node holds.
+    file gave the same name (``-p controller.gain:=abc`` left Gamma at the file's 80). The
+    check is the generic one of ``mcap_recorder.ros_args``; here it speaks ConfigError.
     """
-    import yaml
-
-    for name, text in command_line_overrides(argv):
-        target, _, param = name.rpartition(":")
-        if target and target.lstrip("/") != node.get_name():
-            continue  # meant for another node
-        if not node.has_parameter(param):
-            continue  # unknown names are each node's own business
-        try:
-            wanted = yaml.safe_load(text)
-        except yaml.YAMLError:
-            continue  # rcl refuses what it cannot parse, with its own message
-        have = node.get_parameter(param).value
-        have = list(have) if isinstance(have, (list, tuple)) or hasattr(have, "tolist") else have
-        if wanted == have or text == str(have):
-            continue
-        raise ConfigError(
-            f"parameter {param}: the command line gives {text!r} but the node holds "
-            f"{have!r} (a value of another type than the parameter file's is dropped); "
-            f"give a value of type {type(have).__name__}")
+    try:
+        ros_args.check_overrides_applied(node, argv)
+    except ros_args.OverrideError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def run_node(name: str, make_node, spin=None, args: list[str] | None = None) -> int:
