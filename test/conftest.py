@@ -41,6 +41,21 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ["PYTHONUNBUFFERED"] = "1"
 
 
+@pytest.fixture(autouse=True)
+def _sigint_handler_left_as_found(request: pytest.FixtureRequest) -> Iterator[None]:
+    """Every test leaves this process's SIGINT handler as it found it. A test (or the code
+    it calls in-process) that leaks one changes how later tests' Ctrl-C checks behave: a
+    fresh run once found SIGINT ignored at the start of the parallel map's Ctrl-C test.
+    This names the test that left it."""
+    before = signal.getsignal(signal.SIGINT)
+    yield
+    after = signal.getsignal(signal.SIGINT)
+    if after is not before:
+        signal.signal(signal.SIGINT, before)
+        pytest.fail(f"{request.node.nodeid} left the SIGINT handler as {after!r} "
+                    f"(it was {before!r})")
+
+
 def private_domain() -> str:
     """Another domain of this run's own, for a graph that must not see the shared one."""
     global _private_count

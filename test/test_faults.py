@@ -194,10 +194,17 @@ def test_foreign_commands_never_move_the_simulation(client_node, graph) -> None:
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.0)
             last = watch.states[-1] if watch.states else None
-            step = last.step if last is not None else 0
-            episode = last.episode if last is not None else 0
-            for bad in ((step + 1000, episode), (step - 1, episode), (step, episode + 5)):
-                intruder.publish(GripperCommand(step=max(bad[0], 0), episode=bad[1],
+            if last is None:  # nothing seen yet: any key could be the current one
+                time.sleep(0.005)
+                continue
+            step, episode = last.step, last.episode
+            # Never the current key: at step 0, "step - 1" clamped to 0 *was* the current
+            # step of the new episode, a valid command (the failure seen in a fresh run).
+            bad_keys = [(step + 1000, episode), (step, episode + 5)]
+            if step >= 1:
+                bad_keys.append((step - 1, episode))
+            for bad in bad_keys:
+                intruder.publish(GripperCommand(step=bad[0], episode=bad[1],
                                                 pivot_acceleration=90.0 * (-1) ** k,
                                                 normal_force=0.0, phase=GripperCommand.SWING))
                 sent[0] += 1

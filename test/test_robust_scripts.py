@@ -241,6 +241,7 @@ def test_ctrl_c_in_the_parallel_map_raises_nothing_and_stops_the_workers():
     could land in concurrent.futures' lock loop and deadlock the pool's manager thread at
     exit (issue 18); the map returns what is done, and no worker is left running."""
     tasks = [{"outcome": "success", "k": k} for k in range(2000)]
+    before = signal.getsignal(signal.SIGINT)
     progress = _CtrlCAtFirstResult(len(tasks), "test", stream=io.StringIO())
     results, interrupted = sweep.parallel_map(_echo_slowly, tasks, 2, progress)
     assert not progress.raised
@@ -248,7 +249,7 @@ def test_ctrl_c_in_the_parallel_map_raises_nothing_and_stops_the_workers():
     done = [r for r in results if r is not None]
     assert 0 < len(done) < len(tasks) and all(r == tasks[r["k"]] for r in done)
     assert multiprocessing.active_children() == []
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    assert signal.getsignal(signal.SIGINT) is before  # restored
 
 
 def test_headless_plans_with_the_simulators_friction():
