@@ -220,6 +220,29 @@ class RunStats:
         """Peak |joint torque| / effortLimit per arm joint."""
         return self.peak_torque / self.effort_limit
 
+    @property
+    def speed_ratio(self) -> np.ndarray:
+        """Peak |joint velocity| / velocityLimit per arm joint."""
+        return self.peak_velocity / self.velocity_limit
+
+    @property
+    def peak_speed_ratio(self) -> float:
+        """The largest :attr:`speed_ratio` of the arm joints (1.0: at the velocity limit)."""
+        return float(np.max(self.speed_ratio))
+
+    @property
+    def peak_effort_ratio(self) -> float:
+        """The largest :attr:`torque_ratio` of the arm joints (1.0: at the effort limit)."""
+        return float(np.max(self.torque_ratio))
+
+    @property
+    def limiting_joint(self) -> str:
+        """The arm joint (a name of ``swingup_core.arm.ARM_JOINTS``) closest to, or furthest
+        past, one of its limits: the one with the largest of its speed and effort ratios
+        (a tie: the first in ARM_JOINTS order, e.g. before any motion)."""
+        ratios = np.maximum(self.speed_ratio, self.torque_ratio)
+        return arm_model.ARM_JOINTS[int(np.argmax(ratios))]
+
 
 class Simulator:
     """The arm + bar; ``reset`` then ``step`` once per control period (see module doc)."""
