@@ -17,15 +17,19 @@ import signal
 import subprocess
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from swingup_controller.config import ControllerConfig
 from swingup_controller.outcome import Reason
+from swingup_core.arm import ARM_JOINTS
+from swingup_core.bar import BarParams
 from swingup_sim.config import SimConfig
 from swingup_sim.imperfections import Imperfections
-from swingup_studies import sweep
+from swingup_sim.simulator import Simulator
+from swingup_studies import headless, sweep
 from swingup_studies.headless import FIELDS, KINDS, LABELS, OUTCOMES, run_regrasp
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,6 +56,46 @@ def test_the_sweeps_worker_on_a_mini_grid():
     assert math.isfinite(ok["pitch_deg"]) and math.isfinite(ok["pivot_x_m"])
     assert rejected["kind"] == "nothing to regrasp" and math.isnan(rejected["catch_time_s"])
     assert failed["kind"] == "linear slip"
+    # The limit figures: every run the simulator ran has them, a refusal none.
+    for row in (ok, failed):
+        assert row["peak_joint_speed_ratio"] > 0 and row["peak_joint_effort_ratio"] > 0
+        assert row["limiting_joint"] in ARM_JOINTS
+    assert math.isnan(rejected["peak_joint_speed_ratio"]) and rejected["limiting_joint"] == ""
+
+
+def test_a_rows_limit_figures_are_the_simulators_stats():
+    row = run_regrasp(D(-80), D(110), D(130))
+    stats = headless._simulator(BarParams(), SimConfig()).stats  # the run just done
+    assert row["peak_joint_speed_ratio"] == stats.peak_speed_ratio
+    assert row["peak_joint_speed_ratio"] == max(stats.peak_velocity / stats.velocity_limit)
+    assert row["peak_joint_effort_ratio"] == max(stats.peak_torque / stats.effort_limit)
+    assert row["limiting_joint"] == stats.limiting_joint
+    assert list(FIELDS).index("peak_joint_speed_ratio") + 1 == list(FIELDS).index(
+        "peak_joint_effort_ratio")  # the limit columns side by side
+    assert "peak_torque_ratio" not in FIELDS  # it is peak_joint_effort_ratio
+
+
+def test_a_protective_stop_ends_the_run_with_its_code_and_the_limit_figures(monkeypatch):
+    """A simulator fault (Simulator.fault: the protective stop of a joint past its velocity
+    limit) ends the run as the supervisor ends a regrasp on HELD: failed, PROTECTIVE_STOP,
+    the fault's sentence, and the figures of the run up to the stop."""
+    text = "protective stop: elbow_joint at 3.20 rad/s, limit 3.15 rad/s"
+
+    class Stopping(Simulator):
+        @property
+        def fault(self):
+            if self.state.step < 50:
+                return None
+            return SimpleNamespace(kind="protective_stop", joint="elbow_joint", value=3.2,
+                                   limit=3.15, text=text)
+
+    monkeypatch.setattr(headless, "_simulator", lambda bar, cfg: Stopping(bar, cfg))
+    row = run_regrasp(D(80), D(-110), D(130))
+    assert (row["outcome"], row["reason_code"], row["kind"]) == (
+        "failed", "PROTECTIVE_STOP", "protective stop")
+    assert row["reason"] == text
+    assert row["sim_time_s"] == pytest.approx(0.050)  # stopped at the fault
+    assert row["peak_joint_speed_ratio"] > 0 and row["limiting_joint"] in ARM_JOINTS
 
 
 def test_a_fixed_pitch_that_does_not_fit_is_rejected_with_the_reason():

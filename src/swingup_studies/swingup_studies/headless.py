@@ -17,7 +17,11 @@ request, in one process, for sweeps and benchmarks (``scripts/sweep``,
    lockstep through ``rollout.run``.
 3. Judge on the simulator's *true* state: ``success`` is DONE with the bar within
    ``SUCCESS_ANGLE`` of the goal, slower than ``SUCCESS_RATE``, and no linear slip (as
-   test_ctrl_grid); anything else is ``failed``. Why is a reason code (``reason_code``,
+   test_ctrl_grid); anything else is ``failed``. A simulator fault (``Simulator.fault``:
+   a protective stop at a joint's velocity limit, the workspace edge) ends the run at once
+   as ``failed`` with its code (:data:`FAULT_CODES`) and sentence, as the supervisor ends a
+   regrasp on HELD. Every run the simulator ran carries its limit figures
+   (:func:`limit_figures`: ``Simulator.stats``). Why is a reason code (``reason_code``,
    labelled ``kind`` by :data:`LABELS`), the code the planner or Algorithm 1
    gives, never read from the sentence.
 
@@ -41,7 +45,7 @@ from swingup_controller.rollout import run
 from swingup_core import arm as arm_model
 from swingup_core.bar import BarParams, wrap_angle
 from swingup_sim.imperfections import Imperfections, ImperfectPlant
-from swingup_sim.simulator import SimConfig, Simulator, WorkspaceError
+from swingup_sim.simulator import RunStats, SimConfig, Simulator, WorkspaceError
 
 #: A success ends within this of the goal (rad) ...
 SUCCESS_ANGLE = math.radians(0.5)
@@ -92,10 +96,17 @@ FIELDS = (
     "theta_initial_deg", "theta_goal_deg", "outcome", "kind", "reason", "pitch_deg",
     "pivot_x_m", "catch_time_s", "peak_pivot_acceleration_m_s2",
     "peak_realised_acceleration_m_s2", "final_error_deg", "final_theta_dot_rad_s",
-    "linear_slip_steps", "peak_torque_ratio", "sim_time_s", "estimator", "reason_code",
+    "linear_slip_steps", "peak_joint_speed_ratio", "peak_joint_effort_ratio", "limiting_joint",
+    "sim_time_s", "estimator", "reason_code",
 )
 
 Travel = Callable[[float], tuple[float, float]]
+#: A simulator fault (``Simulator.fault``'s ``kind``) as the reason code of the row.
+FAULT_CODES = {"protective_stop": Reason.PROTECTIVE_STOP, "workspace": Reason.WORKSPACE}
+
+
+class _FaultError(Exception):
+    """Ends a run the simulator has stopped (its ``fault``), as the supervisor does on HELD."""
 
 
 @functools.lru_cache(maxsize=8)
@@ -175,6 +186,13 @@ def failure_code(source: Any) -> Reason:
     return code if code is not None else Reason.OTHER
 
 
+def limit_figures(stats: RunStats) -> dict[str, Any]:
+    """A run's closeness to the arm's URDF limits, as a row's columns."""
+    return {"peak_joint_speed_ratio": stats.peak_speed_ratio,
+            "peak_joint_effort_ratio": stats.peak_effort_ratio,
+            "limiting_joint": stats.limiting_joint}
+
+
 def _row(theta_o: float, theta_d: float, estimator: str, code: Reason,
          **values: Any) -> dict[str, Any]:
     """One row; ``outcome`` and ``kind`` follow from the reason ``code``."""
@@ -182,8 +200,8 @@ def _row(theta_o: float, theta_d: float, estimator: str, code: Reason,
         "rejected" if code.is_refusal else "failed")
     row: dict[str, Any] = dict.fromkeys(FIELDS, math.nan)
     row.update(theta_initial_deg=math.degrees(theta_o), theta_goal_deg=math.degrees(theta_d),
-               reason="", linear_slip_steps=0, estimator=estimator, outcome=outcome,
-               kind=LABELS[code], reason_code=code.name)
+               reason="", limiting_joint="", linear_slip_steps=0, estimator=estimator,
+               outcome=outcome, kind=LABELS[code], reason_code=code.name)
     row.update(values)
     return row
 
@@ -241,8 +259,11 @@ def run_regrasp(
     impact), ``peak_pivot_acceleration_m_s2`` (largest commanded |a|),
     ``peak_realised_acceleration_m_s2`` (largest |a| the arm realised, per period),
     ``final_error_deg`` (true theta - theta_d at the end, wrapped), ``final_theta_dot_rad_s``,
-    ``linear_slip_steps``, ``peak_torque_ratio`` (largest peak |joint torque| / URDF limit),
-    ``sim_time_s``, ``estimator``. Values that do not apply are NaN.
+    ``linear_slip_steps``, ``peak_joint_speed_ratio`` and ``peak_joint_effort_ratio`` (the
+    largest peak |joint velocity| / URDF velocityLimit and |joint torque| / effortLimit of the
+    arm joints: 1.0 is the limit), ``limiting_joint`` (the arm joint with the largest of
+    those ratios; ``Simulator.stats``), ``sim_time_s``, ``estimator``. Values that do not
+    apply are NaN (``limiting_joint``: empty).
     """
     bar = bar if bar is not None else BarParams()
     sim_cfg = sim_cfg if sim_cfg is not None else SimConfig()
@@ -271,6 +292,9 @@ def run_regrasp(
 
     def watch(state: Any, _cmd: Any) -> None:
         peak[0] = max(peak[0], abs(state.pivot_acceleration))
+        fault = getattr(sim, "fault", None)  # a protective stop (the limits) or the edge
+        if fault is not None:
+            raise _FaultError(fault)
 
     limit = max_time if max_time is not None else (
         ctrl_cfg.timeout_s + ctrl_cfg.settle_timeout_s + EXTRA_TIME_S)
@@ -281,6 +305,10 @@ def run_regrasp(
                 else Reason.NO_CATCH)  # not DONE either: cut at ``limit``
     except WorkspaceError as exc:  # the simulator's: the arm left its workspace
         phase, reason, code = Phase.ABORTED, f"workspace: {exc}", Reason.WORKSPACE
+    except _FaultError as stop:
+        fault = stop.args[0]
+        phase, reason = Phase.ABORTED, fault.text
+        code = FAULT_CODES.get(fault.kind, Reason.OTHER)
     true = sim.state
     rec = controller.record
     error = float(wrap_angle(true.theta - theta_d))
@@ -292,7 +320,7 @@ def run_regrasp(
         "final_error_deg": math.degrees(error),
         "final_theta_dot_rad_s": true.theta_dot,
         "linear_slip_steps": true.linear_slip_count,
-        "peak_torque_ratio": float(max(sim.stats.torque_ratio)),
+        **limit_figures(sim.stats),
         "sim_time_s": true.t,
     }
     if phase == Phase.DONE:
@@ -308,4 +336,4 @@ def run_regrasp(
 
 
 __all__ = ["FIELDS", "KINDS", "LABELS", "OUTCOMES", "calibrated", "code_of", "failure_code",
-           "plan_regrasp", "refusal_code", "run_regrasp", "travel_function"]
+           "limit_figures", "plan_regrasp", "refusal_code", "run_regrasp", "travel_function"]
