@@ -131,6 +131,19 @@ def test_a_quick_sweep_writes_its_csv_and_png(tmp_path):
     successes = sum(r["kind"] == "done" for r in rows)
     assert grey > 0 and green / grey == pytest.approx(successes / 4, rel=0.1)
     assert "16 pairs" in done.stderr and "sweep [" in done.stderr
+    # The limit figures: numbers for every run, none for a refusal, and the row's own.
+    assert list(rows[0]) == list(FIELDS)
+    for row in rows:
+        ran = row["outcome"] != "rejected"
+        for key in ("peak_joint_speed_ratio", "peak_joint_effort_ratio"):
+            assert (float(row[key]) > 0) if ran else row[key] == ""
+        assert (row["limiting_joint"] in ARM_JOINTS) if ran else row["limiting_joint"] == ""
+    case = next(r for r in rows if r["outcome"] == "success")
+    again = sweep.run_pair((float(case["theta_initial_deg"]), float(case["theta_goal_deg"]),
+                            "none"))
+    assert float(case["peak_joint_speed_ratio"]) == pytest.approx(
+        again["peak_joint_speed_ratio"], rel=1e-5)  # 6 significant digits
+    assert case["limiting_joint"] == again["limiting_joint"]
 
 
 def test_a_quick_robustness_run_writes_its_csvs_and_png(tmp_path):
@@ -219,33 +232,68 @@ def _area(image: np.ndarray, colour: str) -> int:
 
 def test_the_sweeps_figure_shows_each_pair_by_its_reason_code():
     """The figure's data, not its file size: the outcome panel's cell of each pair holds
-    its code's kind (the rest "not run"), the legend counts them, and the catch-time and
-    acceleration panels hold the successes' values only."""
+    its code's kind (the rest "not run"), the legend counts them, the catch-time and
+    acceleration panels hold the successes' values only, and the speed panel every run's
+    peak joint speed ratio (a failure's too; a refusal's cell is hatched), on a scale whose
+    break is the velocity limit, marked on its colour bar."""
     angles = [-90.0, 0.0, 90.0, 180.0]
     nan = math.nan
     rows = [
         {"theta_initial_deg": 90.0, "theta_goal_deg": -90.0, "outcome": "success",
-         "reason_code": "NONE", "catch_time_s": 0.25, "peak_pivot_acceleration_m_s2": 31.0},
+         "reason_code": "NONE", "catch_time_s": 0.25, "peak_pivot_acceleration_m_s2": 31.0,
+         "peak_joint_speed_ratio": 0.8},
         {"theta_initial_deg": 0.0, "theta_goal_deg": 0.0, "outcome": "rejected",
          "reason_code": "NOTHING_TO_REGRASP", "catch_time_s": nan,
-         "peak_pivot_acceleration_m_s2": nan},
+         "peak_pivot_acceleration_m_s2": nan, "peak_joint_speed_ratio": nan},
         {"theta_initial_deg": -90.0, "theta_goal_deg": 180.0, "outcome": "failed",
-         "reason_code": "LINEAR_SLIP", "catch_time_s": 0.3, "peak_pivot_acceleration_m_s2": 20.0},
+         "reason_code": "PROTECTIVE_STOP", "catch_time_s": 0.3,
+         "peak_pivot_acceleration_m_s2": 20.0, "peak_joint_speed_ratio": 2.34},
     ]
     fig = sweep.figure(rows, angles, "test")
-    outcome, catch, accel = (ax for ax in fig.axes if ax.get_title())
+    panels = {ax.get_title().split(" (")[0]: ax for ax in fig.axes if ax.get_title()}
+    assert list(panels) == ["outcome", "peak joint speed ratio", "catch time",
+                            "peak commanded |a|"]
+    outcome, speed = panels["outcome"], panels["peak joint speed ratio"]
     order = [k for o in ("success", "rejected", "failed") for k in KINDS[o]] + ["not run"]
     kinds = np.asarray(outcome.collections[0].get_array()).reshape(4, 4)  # [initial, goal]
     expected = np.full((4, 4), order.index("not run"))
     expected[2, 0], expected[1, 1] = order.index("done"), order.index("nothing to regrasp")
-    expected[0, 3] = order.index("linear slip")
+    expected[0, 3] = order.index("protective stop")
     assert (kinds == expected).all()
     legend = [t.get_text() for t in outcome.get_legend().get_texts()]
     assert legend == ["success (1)", "rejected: nothing to regrasp (1)",
-                      "failed: linear slip (1)", "not run (13)"]
-    for ax, value in ((catch, 0.25), (accel, 31.0)):
-        data = ax.collections[0].get_array().reshape(4, 4)
+                      "failed: protective stop (1)", "not run (13)"]
+    for name, value in (("catch time", 0.25), ("peak commanded |a|", 31.0)):
+        data = panels[name].collections[0].get_array().reshape(4, 4)
         assert data.count() == 1 and data[2, 0] == pytest.approx(value)
+    mesh = speed.collections[0]
+    ratios = mesh.get_array().reshape(4, 4)
+    assert ratios.count() == 2  # the two runs; the refusal and the pairs not run are blank
+    assert ratios[2, 0] == pytest.approx(0.8) and ratios[0, 3] == pytest.approx(2.34)
+    assert speed.patch.get_hatch() == "///"  # what shows through the blank cells
+    assert speed.get_title() == "peak joint speed ratio (1 of 2 runs past the limit)"
+    assert mesh.norm.vcenter == 1.0 and mesh.norm.vmin == 0.0 and mesh.norm.vmax == 2.4
+    below, above = mesh.cmap(mesh.norm(0.999)), mesh.cmap(mesh.norm(1.001))
+    assert np.abs(np.subtract(below, above)).max() > 0.3  # the limit is a break in colour
+    bar = mesh.colorbar
+    assert 1.0 in bar.get_ticks()
+    limit_lines = [line for line in bar.ax.get_lines() if list(line.get_xdata()) == [1.0, 1.0]]
+    assert limit_lines and any(t.get_text() == "velocity limit" for t in bar.ax.texts)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_the_speed_panel_scale_reaches_at_least_past_the_limit():
+    """With every run within the limits (the limited arm's sweep) the scale still shows
+    the limit and what lies past it."""
+    rows = [{"theta_initial_deg": 0.0, "theta_goal_deg": 90.0, "outcome": "success",
+             "reason_code": "NONE", "catch_time_s": 0.5, "peak_pivot_acceleration_m_s2": 9.0,
+             "peak_joint_speed_ratio": 0.62}]
+    fig = sweep.figure(rows, [-90.0, 0.0, 90.0, 180.0], "test")
+    speed = next(ax for ax in fig.axes if ax.get_title().startswith("peak joint speed"))
+    assert speed.collections[0].norm.vmax == sweep.SPEED_RATIO_MIN_TOP
+    assert speed.get_title() == "peak joint speed ratio (0 of 1 runs past the limit)"
     import matplotlib.pyplot as plt
 
     plt.close(fig)

@@ -5,8 +5,10 @@ for a finer map) is planned and run as the supervisor would (automatic pitch, or
 ``--pitch``, and the pivot placement of ``swingup_controller.request.plan`` with the arm's
 travel), friction on, on the simulator library (no ROS):
 ``swingup_studies.headless.run_regrasp``, one process per core (``--jobs``). Writes
-``sweep.csv`` (one row per pair) and ``sweep.png`` (three heat maps: the outcome and why,
-the catch time, the peak commanded pivot acceleration) to ``--out`` (default
+``sweep.csv`` (one row per pair, with the run's peak joint speed and effort ratios against
+the URDF limits and the limiting joint) and ``sweep.png`` (four heat maps: the outcome and
+why, the peak joint speed ratio, the catch time, the peak commanded pivot acceleration) to
+``--out`` (default
 ``out/sweep``). Ctrl-C stops it cleanly: the pairs done so far are
 written (the map shows the rest as "not run") and the exit status is 130.
 
@@ -265,10 +267,30 @@ def plot(rows: list[dict], angles: list[float], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+#: The speed panel's colour scale: the limit (ratio 1.0) is where it turns from the
+#: sequential colours of "within" to the reds of "past it"; the scale ends at least here.
+SPEED_RATIO_MIN_TOP = 1.5
+
+
+def speed_ratio_colours(top: float):
+    """(colormap, norm) of the speed-ratio panel: viridis over 0..1, reds over 1..``top``,
+    so the velocity limit is a visible break in the colours."""
+    import matplotlib
+    import numpy as np
+    from matplotlib.colors import ListedColormap, TwoSlopeNorm
+
+    below = matplotlib.colormaps["viridis"](np.linspace(0.0, 1.0, 128))
+    above = matplotlib.colormaps["Reds"](np.linspace(0.45, 1.0, 128))
+    cmap = ListedColormap(np.vstack([below, above]), name="speed_ratio")
+    return cmap, TwoSlopeNorm(vmin=0.0, vcenter=1.0, vmax=top)
+
+
 def figure(rows: list[dict], angles: list[float], title: str):
-    """Three heat maps over (theta_goal, theta_initial): the outcome and why (by reason code,
-    the cells of ``angles`` without a row "not run"), the catch time and the peak commanded
-    |a| (successes only). Returns the matplotlib Figure."""
+    """Four heat maps over (theta_goal, theta_initial), in two rows: the outcome and why (by
+    reason code, the cells of ``angles`` without a row "not run"), the peak joint speed ratio
+    (every run the simulator ran, whatever its outcome: peak |joint velocity| / URDF
+    velocityLimit, the largest of the arm joints; refused and not run: hatched), the catch
+    time and the peak commanded |a| (successes only). Returns the matplotlib Figure."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -287,31 +309,35 @@ def figure(rows: list[dict], angles: list[float], title: str):
     kinds = np.full((n, n), order.index("not run"))
     catch = np.full((n, n), np.nan)
     accel = np.full((n, n), np.nan)
+    speed = np.full((n, n), np.nan)
     for row in rows:
         i = index[round(row["theta_initial_deg"], 6)]
         j = index[round(row["theta_goal_deg"], 6)]
         kinds[i, j] = order.index(LABELS[Reason[row["reason_code"]]])  # by code, not words
+        speed[i, j] = row.get("peak_joint_speed_ratio", np.nan)  # NaN: not simulated
         if row["outcome"] == "success":
             catch[i, j] = row["catch_time_s"]
             accel[i, j] = row["peak_pivot_acceleration_m_s2"]
     step = angles[1] - angles[0] if n > 1 else 360.0
     edges = np.append(np.array(angles) - step / 2, angles[-1] + step / 2)
-    fig, axes = plt.subplots(1, 3, figsize=(19.5, 7.4), constrained_layout=True)
+    fig, grid_axes = plt.subplots(2, 2, figsize=(13.6, 15.2), constrained_layout=True)
+    outcome_ax, speed_ax, catch_ax, accel_ax = axes = grid_axes.ravel()
     cmap = ListedColormap([COLOURS[k] for k in order])
-    axes[0].pcolormesh(edges, edges, kinds, cmap=cmap, vmin=-0.5, vmax=len(order) - 0.5)
+    outcome_ax.pcolormesh(edges, edges, kinds, cmap=cmap, vmin=-0.5, vmax=len(order) - 0.5)
     present = Counter(order[k] for k in kinds.ravel())
     handles = [Patch(facecolor=COLOURS[k], edgecolor="0.4", label=f"{_legend(k)} ({present[k]})")
                for k in order if present[k]]
-    axes[0].legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2,
-                   fontsize=8.5, frameon=False)
-    axes[0].set_title("outcome (and why)")
-    for ax, data, label, cm in ((axes[1], catch, "catch time (s)", "viridis"),
-                                (axes[2], accel, "peak commanded |a| (m/s$^2$)", "plasma")):
+    outcome_ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2,
+                      fontsize=8.5, frameon=False)
+    outcome_ax.set_title("outcome (and why)")
+    for ax, data, label, cm in ((catch_ax, catch, "catch time (s)", "viridis"),
+                                (accel_ax, accel, "peak commanded |a| (m/s$^2$)", "plasma")):
         ax.set_facecolor("0.88")
         mesh = ax.pcolormesh(edges, edges, np.ma.masked_invalid(data), cmap=cm)
         fig.colorbar(mesh, ax=ax, orientation="horizontal", pad=0.02, aspect=40,
                      label=f"{label}, successes only (grey: not a success)")
         ax.set_title(label)
+    _speed_panel(fig, speed_ax, edges, speed)
     ticks = list(range(-180, 181, 45 if n >= 8 else 90))
     for ax in axes:
         ax.set_aspect("equal")
@@ -325,9 +351,32 @@ def figure(rows: list[dict], angles: list[float], title: str):
             ax.plot(tg, ti, marker="*", markersize=13, markerfacecolor="white",
                     markeredgecolor="black", linestyle="none",
                     label="paper's cases" if k == 0 else None)
-    axes[1].legend(loc="upper right", fontsize=8, framealpha=0.8)
+    catch_ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
     fig.suptitle(title, fontsize=12)
     return fig
+
+
+def _speed_panel(fig, ax, edges, speed) -> None:
+    """The peak joint speed ratio per pair; the colour bar marks the limit (1.0)."""
+    import numpy as np
+
+    finite = speed[np.isfinite(speed)]
+    top = max(SPEED_RATIO_MIN_TOP, math.ceil(10 * float(finite.max())) / 10 if finite.size
+              else 0.0)
+    cmap, norm = speed_ratio_colours(top)
+    ax.set_facecolor("0.88")
+    ax.patch.set_hatch("///")
+    ax.patch.set_edgecolor("0.65")
+    mesh = ax.pcolormesh(edges, edges, np.ma.masked_invalid(speed), cmap=cmap, norm=norm)
+    past = int((finite > 1.0).sum())
+    bar = fig.colorbar(mesh, ax=ax, orientation="horizontal", pad=0.02, aspect=40,
+                       label="peak |joint velocity| / URDF velocityLimit, largest of the arm "
+                       "joints (hatched: refused or not run)")
+    bar.ax.axvline(1.0, color="black", linewidth=2.5)
+    bar.set_ticks(sorted({0.0, 0.5, 0.9, 1.0, *np.arange(1.5, top + 1e-9, 0.5)}))
+    bar.ax.text(1.0, 1.15, "velocity limit", transform=bar.ax.get_xaxis_transform(),
+                ha="center", va="bottom", fontsize=8.5, fontweight="bold")
+    ax.set_title(f"peak joint speed ratio ({past} of {finite.size} runs past the limit)")
 
 
 def _legend(kind: str) -> str:
