@@ -175,8 +175,45 @@ def test_a_quick_robustness_run_writes_its_csvs_and_png(tmp_path):
     }
     limits = _rows(tmp_path / "robustness_thresholds.csv")
     assert len(limits) == 6 and all(r["summary"] for r in limits)
+    _check_limit_figures(runs, summary, limits)
     assert (tmp_path / "robustness.png").read_bytes()[:8] == PNG_MAGIC
     assert "falls below 90%" in done.stderr
+
+
+def _check_limit_figures(runs: list[dict], summary: list[dict], limits: list[dict]) -> None:
+    """The robustness CSVs' limit figures: each summary row's mean and max of its runs' peak
+    joint speed and effort ratios (from robustness.csv), the most frequent limiting joint,
+    and per threshold row the largest ratio of the levels that hold."""
+    from swingup_studies.robustness import RATIO_FIELDS, SUMMARY_FIELDS, THRESHOLD_FIELDS
+
+    assert list(summary[0]) == list(SUMMARY_FIELDS) and set(RATIO_FIELDS) <= set(summary[0])
+    assert list(limits[0]) == list(THRESHOLD_FIELDS)
+    assert {"peak_joint_speed_ratio", "peak_joint_effort_ratio", "limiting_joint"} <= set(runs[0])
+    for row in summary:
+        level = float(row["level"])
+        mine = [r for r in runs if r["estimator"] == row["estimator"] and (
+            (r["study"], float(r["level"])) == (row["study"], level) if row["level_index"] != "0"
+            else r["study"] == "baseline") and r["peak_joint_speed_ratio"]]
+        assert mine, row
+        for name in ("speed", "effort"):
+            values = [float(r[f"peak_joint_{name}_ratio"]) for r in mine]
+            assert float(row[f"max_peak_joint_{name}_ratio"]) == pytest.approx(max(values),
+                                                                                rel=1e-5)
+            assert float(row[f"mean_peak_joint_{name}_ratio"]) == pytest.approx(
+                sum(values) / len(values), rel=1e-5)
+        joints = [r["limiting_joint"] for r in mine]
+        assert joints.count(row["limiting_joint"]) == max(map(joints.count, set(joints)))
+    for t in limits:
+        held = [s for s in summary if (s["study"], s["estimator"]) == (t["study"], t["estimator"])
+                and (not t["first_below"] or float(s["level_index"]) < next(
+                    float(x["level_index"]) for x in summary
+                    if (x["study"], x["estimator"]) == (t["study"], t["estimator"])
+                    and x["level"] == t["first_below"]))]
+        if held:
+            assert float(t["max_peak_joint_speed_ratio"]) == pytest.approx(
+                max(float(s["max_peak_joint_speed_ratio"]) for s in held), rel=1e-5)
+        else:
+            assert t["max_peak_joint_speed_ratio"] == ""
 
 
 def _interrupt(script: str, *args: str) -> str:

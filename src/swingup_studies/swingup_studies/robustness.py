@@ -12,8 +12,10 @@ use three seeds per regrasp, the same at every level (common random numbers). A 
 planner rejects counts as not successful.
 
 Writes to ``--out`` (default ``out/robustness``): ``robustness.csv`` (one row per run),
-``robustness_summary.csv`` (success share per imperfection, level and estimator),
-``robustness_thresholds.csv`` (where the share falls below 90 %) and ``robustness.png``
+``robustness_summary.csv`` (success share per imperfection, level and estimator, with the
+mean and max of the runs' peak joint speed and effort ratios against the URDF limits and the
+limiting joint), ``robustness_thresholds.csv`` (where the share falls below 90 %, and the
+largest ratios up to there) and ``robustness.png``
 (small multiples: one panel per imperfection, share of successful regrasps against the
 level, without and with the EKF). Parallel (``--jobs``, all cores by default), with a
 progress line; Ctrl-C keeps what is done (exit status 130). ``--quick``: the two paper
@@ -108,8 +110,10 @@ STUDIES = {s.key: s for s in (
           (0.0, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0), "force_lag_s", scale=1e-3),
     Study("accel_limit", "pivot acceleration limit", "m/s^2 (inf = none)",
           (math.inf, 40.0, 35.0, 30.0, 25.0, 20.0, 15.0, 10.0, 5.0), "accel_limit"),
-    Study("torque_limit", "joint torque limit", "x URDF effortLimit (inf = none)",
-          (math.inf, 2.0, 1.5, 1.25, 1.0, 0.8, 0.6, 0.5, 0.4, 0.3), "torque_limit_scale"),
+    # The first level is the baseline, the simulator's default: with the limits on
+    # (issue 12, sim.limits: urdf) the UR5's own effortLimit, x 1.
+    Study("torque_limit", "joint torque limit", "x URDF effortLimit (1 = the UR5's)",
+          (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3), "torque_limit_scale"),
 )}
 
 
@@ -160,11 +164,46 @@ def tasks_for(studies: list[Study], levels_of, pairs: int) -> list[tuple]:
 # ---------------------------------------------------------------------- summary
 
 
+#: The limit figures of a summary row: mean and max over the runs the simulator ran.
+RATIO_FIELDS = ("mean_peak_joint_speed_ratio", "max_peak_joint_speed_ratio",
+                "mean_peak_joint_effort_ratio", "max_peak_joint_effort_ratio", "limiting_joint")
+SUMMARY_FIELDS = ("study", "level_index", "level", "unit", "estimator", "runs", "success",
+                  "rejected", "failed", "success_share", *RATIO_FIELDS)
+THRESHOLD_FIELDS = ("study", "unit", "estimator", "holds_up_to", "first_below",
+                    "max_peak_joint_speed_ratio", "max_peak_joint_effort_ratio", "summary")
+
+
+def limit_summary(rows: list[dict]) -> dict:
+    """The limit figures of ``rows`` (:data:`RATIO_FIELDS`): the mean and the max of the
+    runs' peak joint speed and effort ratios (runs the planner refused have none), and the
+    limiting joint of most of them (of the worst run on a tie); NaN/"" without a run."""
+    ran = [r for r in rows if math.isfinite(r.get("peak_joint_speed_ratio", math.nan))]
+    out: dict = dict.fromkeys(RATIO_FIELDS, math.nan)
+    out["limiting_joint"] = ""
+    if not ran:
+        return out
+    for name in ("speed", "effort"):
+        values = [r[f"peak_joint_{name}_ratio"] for r in ran]
+        out[f"mean_peak_joint_{name}_ratio"] = sum(values) / len(values)
+        out[f"max_peak_joint_{name}_ratio"] = max(values)
+    worst = max(ran, key=lambda r: max(r["peak_joint_speed_ratio"],
+                                       r["peak_joint_effort_ratio"]))
+    joints = Counter(r["limiting_joint"] for r in ran)
+    top = max(joints.values())
+    out["limiting_joint"] = (worst["limiting_joint"] if joints[worst["limiting_joint"]] == top
+                             else joints.most_common(1)[0][0])
+    return out
+
+
 def summarise(rows: list[dict], studies: list[Study], levels_of) -> list[dict]:
-    """Per study, level and estimator: runs, successes, rejections, failures, share."""
+    """Per study, level and estimator: runs, successes, rejections, failures, share, and
+    the limit figures (:func:`limit_summary`)."""
     groups: dict[tuple, Counter] = defaultdict(Counter)
+    members: dict[tuple, list[dict]] = defaultdict(list)
     for row in rows:
-        groups[(row["study"], row["level"], row["estimator"])][row["outcome"]] += 1
+        key = (row["study"], row["level"], row["estimator"])
+        groups[key][row["outcome"]] += 1
+        members[key].append(row)
     summary = []
     for study in studies:
         for index, level in enumerate(levels_of(study)):
@@ -179,12 +218,14 @@ def summarise(rows: list[dict], studies: list[Study], levels_of) -> list[dict]:
                     "unit": study.unit, "estimator": est, "runs": runs,
                     "success": c["success"], "rejected": c["rejected"], "failed": c["failed"],
                     "success_share": c["success"] / runs,
+                    **limit_summary(members[key]),
                 })
     return summary
 
 
 def thresholds(summary: list[dict], studies: list[Study]) -> list[dict]:
-    """Per study and estimator: the last level at >= 90 % before the first below it."""
+    """Per study and estimator: the last level at >= 90 % before the first below it, and the
+    largest peak joint speed and effort ratios of the runs up to that level."""
     out = []
     for study in studies:
         for est in ("none", "ekf"):
@@ -204,9 +245,20 @@ def thresholds(summary: list[dict], studies: list[Study]) -> list[dict]:
                 text = (f"below 90 % at {_fmt(first_below)} ({below['success']}/"
                         f"{below['runs']})" + (f", >= 90 % up to {_fmt(holds)}" if before
                                                else ", already without the imperfection"))
+            held = [p for p in points if below is None
+                    or p["level_index"] < below["level_index"]]
             out.append({"study": study.key, "unit": study.unit, "estimator": est,
-                        "holds_up_to": holds, "first_below": first_below, "summary": text})
+                        "holds_up_to": holds, "first_below": first_below,
+                        "max_peak_joint_speed_ratio": _max(held, "max_peak_joint_speed_ratio"),
+                        "max_peak_joint_effort_ratio": _max(
+                            held, "max_peak_joint_effort_ratio"),
+                        "summary": text})
     return out
+
+
+def _max(points: list[dict], key: str) -> float:
+    values = [p[key] for p in points if math.isfinite(p.get(key, math.nan))]
+    return max(values) if values else math.nan
 
 
 def _fmt(level: float) -> str:
@@ -323,12 +375,9 @@ def main(argv: list[str] | None = None) -> int:
         out = args.out
         write_csv(out / "robustness.csv", rows, ("study", "level", "sign", "pair", "rep", *FIELDS))
         summary = summarise(rows, studies, levels_of)
-        write_csv(out / "robustness_summary.csv", summary,
-                  ("study", "level_index", "level", "unit", "estimator", "runs", "success",
-                   "rejected", "failed", "success_share"))
+        write_csv(out / "robustness_summary.csv", summary, SUMMARY_FIELDS)
         limits = thresholds(summary, studies)
-        write_csv(out / "robustness_thresholds.csv", limits,
-                  ("study", "unit", "estimator", "holds_up_to", "first_below", "summary"))
+        write_csv(out / "robustness_thresholds.csv", limits, THRESHOLD_FIELDS)
         status = (f"interrupted: {len(rows)} of {len(tasks)} runs" if interrupted
                   else f"{len(rows)} runs")
         counts = Counter(r["outcome"] for r in rows)
