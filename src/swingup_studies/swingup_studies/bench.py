@@ -4,7 +4,13 @@ The library of ``scripts/bench`` (its thin entry point). The graph sections star
 through the project's launcher, ``scripts/lib/graph.py`` (and take their domain through
 ``scripts/lib/domains.py``), found under ``$SWINGUP_ROOT``: see :func:`tools`.
 
-    scripts/bench [--json] [--rounds N] [--only lib,ros,latency,batch]
+    scripts/bench [--json] [--rounds N] [--only plan,lib,ros,latency,batch]
+
+0. ``plan``: planning one request (issue 12), ``request.plan`` as the supervisor and the
+   studies call it (pitch selection, pivot placement, their model rollouts; no cache), for
+   the paper's first case with automatic pitch and at its 130 deg, rounds interleaved
+   (automatic then fixed, fixed then automatic, ...): the median and the max in ms. Goal:
+   every plan under 1 s.
 
 1. ``lib``: the library closed loop (Simulator + RegraspController, no ROS) of the paper's
    first case (80 -> -110 deg at pitch 130 deg, friction on, physics as configured): wall
@@ -53,6 +59,8 @@ from typing import Any
 D = math.radians
 PAPER_CASE = (80.0, -110.0, 130.0)  # deg: from, to, pitch
 GOALS = {
+    "plan_auto_pitch_max_ms": ("<", 1000.0),
+    "plan_pitch130_max_ms": ("<", 1000.0),
     "lib_ratio_to_bare_pinocchio": ("<=", 3.0),
     "ros_rtf_recorder_on": (">=", 1.0),
     "ros_fraction_of_pingpong": (">=", 0.70),
@@ -82,6 +90,52 @@ def tools(name: str) -> Any:
     except ImportError:
         raise SystemExit(f"bench: no scripts/lib/{name}.py (SWINGUP_ROOT={root or 'unset'}): "
                          "run this through scripts/bench or scripts/soak") from None
+
+
+# --------------------------------------------------------------------------- 0. planning
+
+
+#: The planning section's requests: (key, from, to, pitch or None = automatic), deg.
+PLAN_CASES = (("auto_pitch", 80.0, -110.0, None), ("pitch130", 80.0, -110.0, 130.0))
+
+
+def bench_plan(rounds: int) -> dict[str, Any]:
+    """Wall time of planning one request, per case of :data:`PLAN_CASES`, ``rounds`` each."""
+    from swingup_controller.config import ControllerConfig
+    from swingup_core.bar import BarParams
+    from swingup_sim.simulator import SimConfig
+    from swingup_studies import headless
+
+    # headless's call of request.plan (the arm's travel, the simulator's friction, as the
+    # supervisor's), without the lru_cache the sweeps use: every call plans.
+    planner = headless._plan_cached.__wrapped__
+    bar, cfg, sim_cfg = BarParams(), ControllerConfig(), SimConfig()
+
+    def once(case: tuple) -> tuple[float, Any]:
+        _, theta_from, theta_to, pitch = case
+        t0 = time.perf_counter()
+        result = planner(D(theta_from), D(theta_to), None if pitch is None else D(pitch), bar,
+                         cfg, sim_cfg)
+        return time.perf_counter() - t0, result
+
+    results = {case[0]: once(case)[1] for case in PLAN_CASES}  # warm: the model, imports
+    times: dict[str, list[float]] = {case[0]: [] for case in PLAN_CASES}
+    for r in range(rounds):
+        order = PLAN_CASES if r % 2 == 0 else PLAN_CASES[::-1]
+        for case in order:
+            wall, results[case[0]] = once(case)
+            times[case[0]].append(wall)
+        progress(f"plan round {r + 1}/{rounds}: " + ", ".join(
+            f"{key} {v[-1] * 1e3:.0f} ms" for key, v in times.items()))
+    out: dict[str, Any] = {"plan_rounds": rounds}
+    for key, walls in times.items():
+        result = results[key]
+        refused = isinstance(result, Exception)
+        out[f"plan_{key}_median_ms"] = statistics.median(walls) * 1e3
+        out[f"plan_{key}_max_ms"] = max(walls) * 1e3
+        out[f"plan_{key}_pitch_deg"] = None if refused else math.degrees(result.pitch)
+        out[f"plan_{key}_refused"] = str(result) if refused else None
+    return out
 
 
 # --------------------------------------------------------------------------- 1. library
@@ -750,6 +804,10 @@ def verdicts(figures: dict[str, Any]) -> dict[str, Any]:
 
 
 TABLE = [
+    ("plan_auto_pitch_median_ms", "plan a request, automatic pitch, median ms", "{:.0f}"),
+    ("plan_auto_pitch_max_ms", "  max ms", "{:.0f}"),
+    ("plan_pitch130_median_ms", "plan a request, pitch 130 deg, median ms", "{:.0f}"),
+    ("plan_pitch130_max_ms", "  max ms", "{:.0f}"),
     ("lib_wall_per_sim_s", "library regrasp, wall s per sim s", "{:.3f}"),
     ("lib_ratio_to_bare_pinocchio", "  / bare Pinocchio calls (ABA, RNEA, J, Jdot)", "{:.2f}x"),
     ("ros_rtf_recorder_on", "ROS lockstep RTF, recorder on", "{:.2f}"),
@@ -766,7 +824,8 @@ TABLE = [
 
 def report(figures: dict[str, Any]) -> None:
     checks = figures["goals"]
-    print("\nbench: results (best round; * median of the rounds' own ratios; goals: issue 7)")
+    print("\nbench: results (best round; * median of the rounds' own ratios; goals: issues 7 "
+          "and 12)")
     for key, label, fmt in TABLE:
         if key not in figures or figures[key] is None:
             continue
@@ -774,6 +833,9 @@ def report(figures: dict[str, Any]) -> None:
         if key in checks and checks[key]["pass"] is not None:
             verdict = f"  goal {checks[key]['goal']}: {'ok' if checks[key]['pass'] else 'MISSED'}"
         print(f"  {label:<48} {fmt.format(figures[key]):>9}{verdict}")
+    for key, *_ in PLAN_CASES:
+        if figures.get(f"plan_{key}_refused"):
+            print(f"  plan {key}: REFUSED: {figures[f'plan_{key}_refused']}")
     print(f"  total wall time {figures['bench_wall_s']:.0f} s", flush=True)
 
 
@@ -781,8 +843,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bench", description=__doc__.split("\n")[0])
     p.add_argument("--json", action="store_true", help="last line: one JSON object")
     p.add_argument("--rounds", type=int, default=7, help="interleaved rounds per figure")
-    p.add_argument("--only", default="lib,ros,latency,batch",
-                   help="comma-separated sections (lib, ros, latency, batch)")
+    p.add_argument("--only", default="plan,lib,ros,latency,batch",
+                   help="comma-separated sections (plan, lib, ros, latency, batch)")
     p.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.echo:
@@ -794,7 +856,8 @@ def main(argv: list[str] | None = None) -> int:
     figures: dict[str, Any] = {"machine_cores": os.cpu_count(),
                                "load_average_at_start": os.getloadavg()[0]}
     errors: dict[str, str] = {}
-    steps = [("lib", lambda: bench_library(args.rounds)),
+    steps = [("plan", lambda: bench_plan(args.rounds)),
+             ("lib", lambda: bench_library(args.rounds)),
              ("batch", lambda: bench_batch(args.rounds, 8 * (os.cpu_count() or 1))),
              ("ros", lambda: bench_ros(args.rounds, work)),
              ("latency", lambda: bench_latency(args.rounds, work))]
