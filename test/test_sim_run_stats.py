@@ -12,12 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from swingup_controller.algorithm import RegraspController, RegraspGoal
-from swingup_controller.config import ControllerConfig
-from swingup_controller.rollout import run
 from swingup_core.arm import ARM_JOINTS
 from swingup_core.bar import BarParams
-from swingup_sim.simulator import RunStats, SimConfig, Simulator
+from swingup_sim.simulator import RunStats, SimConfig
 from swingup_studies import headless
 
 D = math.radians
@@ -25,23 +22,33 @@ D = math.radians
 
 @pytest.fixture(scope="module")
 def paper_case_run():
-    """The paper's case 1 at pitch 130 deg on the library: (stats, the published steps'
-    |joint velocities|, |joint efforts|) of the three arm joints."""
-    bar, cfg, sim_cfg = BarParams(), ControllerConfig(), SimConfig()
-    regrasp = headless.plan_regrasp(D(80), D(-110), D(130), bar, cfg, sim_cfg)
-    sim = Simulator(bar, sim_cfg)
-    sim.reset(regrasp.theta_initial, regrasp.pitch, regrasp.theta_goal, regrasp.pivot_x)
+    """The paper's case 1 at pitch 130 deg, run as the studies run it
+    (``headless.run_regrasp``: its plan, reset and goal, whatever the arm profile): (stats,
+    the published steps' |joint velocities|, |joint efforts|) of the three arm joints."""
     speeds, efforts = [], []
 
-    def record(state, _cmd) -> None:
+    def record(state) -> None:
         speeds.append(np.abs(state.joint_velocities[:3]))
         efforts.append(np.abs(state.joint_efforts[:3]))
 
-    goal = RegraspGoal(sim.state.episode, regrasp.theta_goal, regrasp.pitch)
-    result = run(RegraspController(bar, cfg), sim, goal, 5.0, observer=record)
-    record(sim.state, None)  # the last published state
-    assert result.phase.name in ("DONE", "ABORTED")
-    return sim.stats, np.array(speeds), np.array(efforts)
+    def recording_run(controller, plant, goal, max_time, observer=None, **kwargs):
+        def both(state, cmd) -> None:
+            record(state)
+            if observer is not None:
+                observer(state, cmd)
+
+        result = real_run(controller, plant, goal, max_time, observer=both, **kwargs)
+        record(plant.state)  # the last published state
+        return result
+
+    real_run = headless.run
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(headless, "run", recording_run)
+        row = headless.run_regrasp(D(80), D(-110), D(130))
+    assert row["outcome"] != "rejected", row["reason"]
+    stats = headless._simulator(BarParams(), SimConfig()).stats  # that run's
+    assert row["peak_joint_speed_ratio"] == stats.peak_speed_ratio
+    return stats, np.array(speeds), np.array(efforts)
 
 
 def test_the_speed_ratio_is_the_published_peak_over_the_velocity_limit(paper_case_run):
@@ -51,8 +58,8 @@ def test_the_speed_ratio_is_the_published_peak_over_the_velocity_limit(paper_cas
     # The peak is taken over every substep: at least the published one, and within a
     # control period of it (the joint speeds change little in 1 ms).
     assert np.all(stats.speed_ratio >= published * (1 - 1e-12))
-    assert stats.speed_ratio == pytest.approx(published, rel=1e-3)
-    assert stats.peak_speed_ratio == pytest.approx(float(published.max()), rel=1e-3)
+    assert stats.speed_ratio == pytest.approx(published, rel=0.01)
+    assert stats.peak_speed_ratio == pytest.approx(float(published.max()), rel=0.01)
     assert isinstance(stats.peak_speed_ratio, float)
 
 

@@ -55,6 +55,7 @@ COLOURS = {
     "model rollout fails": "#08519c",
     "pitch refused": "#393939",
     "unavailable": "#000000",
+    "arm limit": "#17becf",  # the limit-aware planner's refusal (Reason.ARM_LIMIT, issue 12)
     "no catch (timeout)": "#d62728",
     "not settled (timeout)": "#ff9896",
     "linear slip": "#ff7f0e",
