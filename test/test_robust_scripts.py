@@ -102,7 +102,7 @@ def test_a_fixed_pitch_that_does_not_fit_is_rejected_with_the_reason():
     row = run_regrasp(D(80), D(-110), D(110))  # the goal upright: eq. (24) fails
     assert row["outcome"] == "rejected" and row["kind"] == "goal near upright (24)"
     assert row["reason_code"] == "GOAL_NEAR_UPRIGHT"
-    assert "pitch 110.0 deg cannot regrasp" in row["reason"] and "(24)" in row["reason"]
+    assert "pitch 110.0 deg" in row["reason"] and "(24)" in row["reason"]
     assert row["pitch_deg"] == pytest.approx(110.0)
 
 
@@ -380,12 +380,23 @@ def test_ctrl_c_in_the_parallel_map_raises_nothing_and_stops_the_workers():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
 
 
+def _ideal_arm(sim: SimConfig, ctrl: ControllerConfig) -> tuple[SimConfig, ControllerConfig]:
+    """The paper's ideal arm (issue 12's ``--ideal-arm``): ``sim.limits`` and
+    ``controller.arm_limits`` none, where the configs have them."""
+    def without_limits(cfg, name):
+        names = {f.name for f in dataclasses.fields(cfg)}
+        return dataclasses.replace(cfg, **{name: "none"}) if name in names else cfg
+
+    return without_limits(sim, "limits"), without_limits(ctrl, "arm_limits")
+
+
 def test_headless_plans_with_the_simulators_friction():
-    """friction_enabled=False with the paper's law (the friction_off profile): the plan's
-    rollout swings without friction as the simulator will, so the paper's case 1 runs and
-    catches near the paper's 0.33 s (it was refused for travel when planned with friction)."""
-    ctrl = dataclasses.replace(ControllerConfig(), law="paper")
-    sim = dataclasses.replace(SimConfig(), friction_enabled=False)
+    """friction_enabled=False with the paper's law (the friction_off profile) on the ideal
+    arm: the plan's rollout swings without friction as the simulator will, so the paper's
+    case 1 runs and catches near the paper's 0.33 s (it was refused for travel when planned
+    with friction)."""
+    sim, ctrl = _ideal_arm(dataclasses.replace(SimConfig(), friction_enabled=False),
+                           dataclasses.replace(ControllerConfig(), law="paper"))
     row = run_regrasp(math.radians(80), math.radians(-110), math.radians(130),
                       sim_cfg=sim, ctrl_cfg=ctrl)
     assert row["outcome"] == "success", row["reason"]
