@@ -308,7 +308,7 @@ def test_the_sweeps_figure_shows_each_pair_by_its_reason_code():
     assert ratios.count() == 2  # the two runs; the refusal and the pairs not run are blank
     assert ratios[2, 0] == pytest.approx(0.8) and ratios[0, 3] == pytest.approx(2.34)
     assert speed.patch.get_hatch() == "///"  # what shows through the blank cells
-    assert speed.get_title() == "peak joint speed ratio (1 of 2 runs past the limit)"
+    assert speed.get_title() == "peak joint speed ratio (max 2.34, 1 of 2 runs past the limit)"
     assert mesh.norm.vcenter == 1.0 and mesh.norm.vmin == 0.0 and mesh.norm.vmax == 2.4
     below, above = mesh.cmap(mesh.norm(0.999)), mesh.cmap(mesh.norm(1.001))
     assert np.abs(np.subtract(below, above)).max() > 0.3  # the limit is a break in colour
@@ -330,7 +330,7 @@ def test_the_speed_panel_scale_reaches_at_least_past_the_limit():
     fig = sweep.figure(rows, [-90.0, 0.0, 90.0, 180.0], "test")
     speed = next(ax for ax in fig.axes if ax.get_title().startswith("peak joint speed"))
     assert speed.collections[0].norm.vmax == sweep.SPEED_RATIO_MIN_TOP
-    assert speed.get_title() == "peak joint speed ratio (0 of 1 runs past the limit)"
+    assert speed.get_title() == "peak joint speed ratio (max 0.62, 0 of 1 runs past the limit)"
     import matplotlib.pyplot as plt
 
     plt.close(fig)

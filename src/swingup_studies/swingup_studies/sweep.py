@@ -377,7 +377,8 @@ def _speed_panel(fig, ax, edges, speed) -> None:
     bar.set_ticks(sorted({0.0, 0.5, 0.9, 1.0, *np.arange(1.5, top + 1e-9, 0.5)}))
     bar.ax.text(1.0, 1.15, "velocity limit", transform=bar.ax.get_xaxis_transform(),
                 ha="center", va="bottom", fontsize=8.5, fontweight="bold")
-    ax.set_title(f"peak joint speed ratio ({past} of {finite.size} runs past the limit)")
+    worst = f"max {finite.max():.2f}, " if finite.size else ""
+    ax.set_title(f"peak joint speed ratio ({worst}{past} of {finite.size} runs past the limit)")
 
 
 def _legend(kind: str) -> str:
