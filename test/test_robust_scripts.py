@@ -17,15 +17,19 @@ import signal
 import subprocess
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from swingup_controller.config import ControllerConfig
 from swingup_controller.outcome import Reason
+from swingup_core.arm import ARM_JOINTS
+from swingup_core.bar import BarParams
 from swingup_sim.config import SimConfig
 from swingup_sim.imperfections import Imperfections
-from swingup_studies import sweep
+from swingup_sim.simulator import Simulator
+from swingup_studies import headless, sweep
 from swingup_studies.headless import FIELDS, KINDS, LABELS, OUTCOMES, run_regrasp
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,13 +56,53 @@ def test_the_sweeps_worker_on_a_mini_grid():
     assert math.isfinite(ok["pitch_deg"]) and math.isfinite(ok["pivot_x_m"])
     assert rejected["kind"] == "nothing to regrasp" and math.isnan(rejected["catch_time_s"])
     assert failed["kind"] == "linear slip"
+    # The limit figures: every run the simulator ran has them, a refusal none.
+    for row in (ok, failed):
+        assert row["peak_joint_speed_ratio"] > 0 and row["peak_joint_effort_ratio"] > 0
+        assert row["limiting_joint"] in ARM_JOINTS
+    assert math.isnan(rejected["peak_joint_speed_ratio"]) and rejected["limiting_joint"] == ""
+
+
+def test_a_rows_limit_figures_are_the_simulators_stats():
+    row = run_regrasp(D(-80), D(110), D(130))
+    stats = headless._simulator(BarParams(), SimConfig()).stats  # the run just done
+    assert row["peak_joint_speed_ratio"] == stats.peak_speed_ratio
+    assert row["peak_joint_speed_ratio"] == max(stats.peak_velocity / stats.velocity_limit)
+    assert row["peak_joint_effort_ratio"] == max(stats.peak_torque / stats.effort_limit)
+    assert row["limiting_joint"] == stats.limiting_joint
+    assert list(FIELDS).index("peak_joint_speed_ratio") + 1 == list(FIELDS).index(
+        "peak_joint_effort_ratio")  # the limit columns side by side
+    assert "peak_torque_ratio" not in FIELDS  # it is peak_joint_effort_ratio
+
+
+def test_a_protective_stop_ends_the_run_with_its_code_and_the_limit_figures(monkeypatch):
+    """A simulator fault (Simulator.fault: the protective stop of a joint past its velocity
+    limit) ends the run as the supervisor ends a regrasp on HELD: failed, PROTECTIVE_STOP,
+    the fault's sentence, and the figures of the run up to the stop."""
+    text = "protective stop: elbow_joint at 3.20 rad/s, limit 3.15 rad/s"
+
+    class Stopping(Simulator):
+        @property
+        def fault(self):
+            if self.state.step < 50:
+                return None
+            return SimpleNamespace(kind="protective_stop", joint="elbow_joint", value=3.2,
+                                   limit=3.15, text=text)
+
+    monkeypatch.setattr(headless, "_simulator", lambda bar, cfg: Stopping(bar, cfg))
+    row = run_regrasp(D(80), D(-110), D(130))
+    assert (row["outcome"], row["reason_code"], row["kind"]) == (
+        "failed", "PROTECTIVE_STOP", "protective stop")
+    assert row["reason"] == text
+    assert row["sim_time_s"] == pytest.approx(0.050)  # stopped at the fault
+    assert row["peak_joint_speed_ratio"] > 0 and row["limiting_joint"] in ARM_JOINTS
 
 
 def test_a_fixed_pitch_that_does_not_fit_is_rejected_with_the_reason():
     row = run_regrasp(D(80), D(-110), D(110))  # the goal upright: eq. (24) fails
     assert row["outcome"] == "rejected" and row["kind"] == "goal near upright (24)"
     assert row["reason_code"] == "GOAL_NEAR_UPRIGHT"
-    assert "pitch 110.0 deg cannot regrasp" in row["reason"] and "(24)" in row["reason"]
+    assert "pitch 110.0 deg" in row["reason"] and "(24)" in row["reason"]
     assert row["pitch_deg"] == pytest.approx(110.0)
 
 
@@ -87,6 +131,19 @@ def test_a_quick_sweep_writes_its_csv_and_png(tmp_path):
     successes = sum(r["kind"] == "done" for r in rows)
     assert grey > 0 and green / grey == pytest.approx(successes / 4, rel=0.1)
     assert "16 pairs" in done.stderr and "sweep [" in done.stderr
+    # The limit figures: numbers for every run, none for a refusal, and the row's own.
+    assert list(rows[0]) == list(FIELDS)
+    for row in rows:
+        ran = row["outcome"] != "rejected"
+        for key in ("peak_joint_speed_ratio", "peak_joint_effort_ratio"):
+            assert (float(row[key]) > 0) if ran else row[key] == ""
+        assert (row["limiting_joint"] in ARM_JOINTS) if ran else row["limiting_joint"] == ""
+    case = next(r for r in rows if r["outcome"] == "success")
+    again = sweep.run_pair((float(case["theta_initial_deg"]), float(case["theta_goal_deg"]),
+                            "none"))
+    assert float(case["peak_joint_speed_ratio"]) == pytest.approx(
+        again["peak_joint_speed_ratio"], rel=1e-5)  # 6 significant digits
+    assert case["limiting_joint"] == again["limiting_joint"]
 
 
 def test_a_quick_robustness_run_writes_its_csvs_and_png(tmp_path):
@@ -118,8 +175,45 @@ def test_a_quick_robustness_run_writes_its_csvs_and_png(tmp_path):
     }
     limits = _rows(tmp_path / "robustness_thresholds.csv")
     assert len(limits) == 6 and all(r["summary"] for r in limits)
+    _check_limit_figures(runs, summary, limits)
     assert (tmp_path / "robustness.png").read_bytes()[:8] == PNG_MAGIC
     assert "falls below 90%" in done.stderr
+
+
+def _check_limit_figures(runs: list[dict], summary: list[dict], limits: list[dict]) -> None:
+    """The robustness CSVs' limit figures: each summary row's mean and max of its runs' peak
+    joint speed and effort ratios (from robustness.csv), the most frequent limiting joint,
+    and per threshold row the largest ratio of the levels that hold."""
+    from swingup_studies.robustness import RATIO_FIELDS, SUMMARY_FIELDS, THRESHOLD_FIELDS
+
+    assert list(summary[0]) == list(SUMMARY_FIELDS) and set(RATIO_FIELDS) <= set(summary[0])
+    assert list(limits[0]) == list(THRESHOLD_FIELDS)
+    assert {"peak_joint_speed_ratio", "peak_joint_effort_ratio", "limiting_joint"} <= set(runs[0])
+    for row in summary:
+        level = float(row["level"])
+        mine = [r for r in runs if r["estimator"] == row["estimator"] and (
+            (r["study"], float(r["level"])) == (row["study"], level) if row["level_index"] != "0"
+            else r["study"] == "baseline") and r["peak_joint_speed_ratio"]]
+        assert mine, row
+        for name in ("speed", "effort"):
+            values = [float(r[f"peak_joint_{name}_ratio"]) for r in mine]
+            assert float(row[f"max_peak_joint_{name}_ratio"]) == pytest.approx(max(values),
+                                                                                rel=1e-5)
+            assert float(row[f"mean_peak_joint_{name}_ratio"]) == pytest.approx(
+                sum(values) / len(values), rel=1e-5)
+        joints = [r["limiting_joint"] for r in mine]
+        assert joints.count(row["limiting_joint"]) == max(map(joints.count, set(joints)))
+    for t in limits:
+        held = [s for s in summary if (s["study"], s["estimator"]) == (t["study"], t["estimator"])
+                and (not t["first_below"] or float(s["level_index"]) < next(
+                    float(x["level_index"]) for x in summary
+                    if (x["study"], x["estimator"]) == (t["study"], t["estimator"])
+                    and x["level"] == t["first_below"]))]
+        if held:
+            assert float(t["max_peak_joint_speed_ratio"]) == pytest.approx(
+                max(float(s["max_peak_joint_speed_ratio"]) for s in held), rel=1e-5)
+        else:
+            assert t["max_peak_joint_speed_ratio"] == ""
 
 
 def _interrupt(script: str, *args: str) -> str:
@@ -175,33 +269,68 @@ def _area(image: np.ndarray, colour: str) -> int:
 
 def test_the_sweeps_figure_shows_each_pair_by_its_reason_code():
     """The figure's data, not its file size: the outcome panel's cell of each pair holds
-    its code's kind (the rest "not run"), the legend counts them, and the catch-time and
-    acceleration panels hold the successes' values only."""
+    its code's kind (the rest "not run"), the legend counts them, the catch-time and
+    acceleration panels hold the successes' values only, and the speed panel every run's
+    peak joint speed ratio (a failure's too; a refusal's cell is hatched), on a scale whose
+    break is the velocity limit, marked on its colour bar."""
     angles = [-90.0, 0.0, 90.0, 180.0]
     nan = math.nan
     rows = [
         {"theta_initial_deg": 90.0, "theta_goal_deg": -90.0, "outcome": "success",
-         "reason_code": "NONE", "catch_time_s": 0.25, "peak_pivot_acceleration_m_s2": 31.0},
+         "reason_code": "NONE", "catch_time_s": 0.25, "peak_pivot_acceleration_m_s2": 31.0,
+         "peak_joint_speed_ratio": 0.8},
         {"theta_initial_deg": 0.0, "theta_goal_deg": 0.0, "outcome": "rejected",
          "reason_code": "NOTHING_TO_REGRASP", "catch_time_s": nan,
-         "peak_pivot_acceleration_m_s2": nan},
+         "peak_pivot_acceleration_m_s2": nan, "peak_joint_speed_ratio": nan},
         {"theta_initial_deg": -90.0, "theta_goal_deg": 180.0, "outcome": "failed",
-         "reason_code": "LINEAR_SLIP", "catch_time_s": 0.3, "peak_pivot_acceleration_m_s2": 20.0},
+         "reason_code": "PROTECTIVE_STOP", "catch_time_s": 0.3,
+         "peak_pivot_acceleration_m_s2": 20.0, "peak_joint_speed_ratio": 2.34},
     ]
     fig = sweep.figure(rows, angles, "test")
-    outcome, catch, accel = (ax for ax in fig.axes if ax.get_title())
+    panels = {ax.get_title().split(" (")[0]: ax for ax in fig.axes if ax.get_title()}
+    assert list(panels) == ["outcome", "peak joint speed ratio", "catch time",
+                            "peak commanded |a|"]
+    outcome, speed = panels["outcome"], panels["peak joint speed ratio"]
     order = [k for o in ("success", "rejected", "failed") for k in KINDS[o]] + ["not run"]
     kinds = np.asarray(outcome.collections[0].get_array()).reshape(4, 4)  # [initial, goal]
     expected = np.full((4, 4), order.index("not run"))
     expected[2, 0], expected[1, 1] = order.index("done"), order.index("nothing to regrasp")
-    expected[0, 3] = order.index("linear slip")
+    expected[0, 3] = order.index("protective stop")
     assert (kinds == expected).all()
     legend = [t.get_text() for t in outcome.get_legend().get_texts()]
     assert legend == ["success (1)", "rejected: nothing to regrasp (1)",
-                      "failed: linear slip (1)", "not run (13)"]
-    for ax, value in ((catch, 0.25), (accel, 31.0)):
-        data = ax.collections[0].get_array().reshape(4, 4)
+                      "failed: protective stop (1)", "not run (13)"]
+    for name, value in (("catch time", 0.25), ("peak commanded |a|", 31.0)):
+        data = panels[name].collections[0].get_array().reshape(4, 4)
         assert data.count() == 1 and data[2, 0] == pytest.approx(value)
+    mesh = speed.collections[0]
+    ratios = mesh.get_array().reshape(4, 4)
+    assert ratios.count() == 2  # the two runs; the refusal and the pairs not run are blank
+    assert ratios[2, 0] == pytest.approx(0.8) and ratios[0, 3] == pytest.approx(2.34)
+    assert speed.patch.get_hatch() == "///"  # what shows through the blank cells
+    assert speed.get_title() == "peak joint speed ratio (max 2.34, 1 of 2 runs past the limit)"
+    assert mesh.norm.vcenter == 1.0 and mesh.norm.vmin == 0.0 and mesh.norm.vmax == 2.4
+    below, above = mesh.cmap(mesh.norm(0.999)), mesh.cmap(mesh.norm(1.001))
+    assert np.abs(np.subtract(below, above)).max() > 0.3  # the limit is a break in colour
+    bar = mesh.colorbar
+    assert 1.0 in bar.get_ticks()
+    limit_lines = [line for line in bar.ax.get_lines() if list(line.get_xdata()) == [1.0, 1.0]]
+    assert limit_lines and any(t.get_text() == "velocity limit" for t in bar.ax.texts)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_the_speed_panel_scale_reaches_at_least_past_the_limit():
+    """With every run within the limits (the limited arm's sweep) the scale still shows
+    the limit and what lies past it."""
+    rows = [{"theta_initial_deg": 0.0, "theta_goal_deg": 90.0, "outcome": "success",
+             "reason_code": "NONE", "catch_time_s": 0.5, "peak_pivot_acceleration_m_s2": 9.0,
+             "peak_joint_speed_ratio": 0.62}]
+    fig = sweep.figure(rows, [-90.0, 0.0, 90.0, 180.0], "test")
+    speed = next(ax for ax in fig.axes if ax.get_title().startswith("peak joint speed"))
+    assert speed.collections[0].norm.vmax == sweep.SPEED_RATIO_MIN_TOP
+    assert speed.get_title() == "peak joint speed ratio (max 0.62, 0 of 1 runs past the limit)"
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -252,12 +381,23 @@ def test_ctrl_c_in_the_parallel_map_raises_nothing_and_stops_the_workers():
     assert signal.getsignal(signal.SIGINT) is before  # restored
 
 
+def _ideal_arm(sim: SimConfig, ctrl: ControllerConfig) -> tuple[SimConfig, ControllerConfig]:
+    """The paper's ideal arm (issue 12's ``--ideal-arm``): ``sim.limits`` and
+    ``controller.arm_limits`` none, where the configs have them."""
+    def without_limits(cfg, name):
+        names = {f.name for f in dataclasses.fields(cfg)}
+        return dataclasses.replace(cfg, **{name: "none"}) if name in names else cfg
+
+    return without_limits(sim, "limits"), without_limits(ctrl, "arm_limits")
+
+
 def test_headless_plans_with_the_simulators_friction():
-    """friction_enabled=False with the paper's law (the friction_off profile): the plan's
-    rollout swings without friction as the simulator will, so the paper's case 1 runs and
-    catches near the paper's 0.33 s (it was refused for travel when planned with friction)."""
-    ctrl = dataclasses.replace(ControllerConfig(), law="paper")
-    sim = dataclasses.replace(SimConfig(), friction_enabled=False)
+    """friction_enabled=False with the paper's law (the friction_off profile) on the ideal
+    arm: the plan's rollout swings without friction as the simulator will, so the paper's
+    case 1 runs and catches near the paper's 0.33 s (it was refused for travel when planned
+    with friction)."""
+    sim, ctrl = _ideal_arm(dataclasses.replace(SimConfig(), friction_enabled=False),
+                           dataclasses.replace(ControllerConfig(), law="paper"))
     row = run_regrasp(math.radians(80), math.radians(-110), math.radians(130),
                       sim_cfg=sim, ctrl_cfg=ctrl)
     assert row["outcome"] == "success", row["reason"]
