@@ -23,7 +23,10 @@
       brake_deceleration: 10.0    # m/s^2, safe state: horizontal braking of the pivot
       max_normal_force: 100.0     # N per jaw, gripper limit (commands are clipped to it)
       singularity_margin: 0.02    # m, closest approach of the wrist to a singular reach
-      torque_limit_scale: 0.0     # 1, joint torques clipped to this x the URDF effort limit (0 = none)
+      limits: urdf                # urdf: the UR5's URDF limits (torques saturate, a joint past its
+                                  # velocity limit -> protective stop); none: the paper's ideal arm
+      torque_limit_scale: 1.0     # 1, limits urdf: torques clipped to this x the URDF effort limit
+                                  # (0 = no torque limit); ignored with limits none
     lockstep: true                # step only on the command answering the last state
     real_time_factor: 1.0         # free-running mode (lockstep false): sim s per wall s
     command_timeout: 0.5          # s (wall), no valid command while moving -> safe stop

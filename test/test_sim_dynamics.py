@@ -30,7 +30,11 @@ PITCH = math.radians(130.0)
 
 @functools.cache
 def _sim(friction: bool = True, physical: bool = True) -> Simulator:
-    return Simulator(BAR, SimConfig(friction_enabled=friction, physical_reaction=physical))
+    """The ideal arm (``limits: none``): these tests check the model against eq. (3) and
+    the arm's tracking of 25-100 m/s^2 profiles, which the UR5's own limits (the default,
+    test_sim_limits.py) would saturate or stop."""
+    return Simulator(BAR, SimConfig(friction_enabled=friction, physical_reaction=physical,
+                                    limits="none"))
 
 
 def _energy(phi: float, phi_dot: float) -> float:

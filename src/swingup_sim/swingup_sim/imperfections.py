@@ -16,8 +16,9 @@ these assumptions can be broken here, one parameter each, all off by default:
 - the gripper's force response: a pure time delay then a first-order lag on the commanded
   normal force (:class:`Delay`, :class:`FirstOrderLag`, exact discretisation);
 - a pivot acceleration limit: the arm clips the commanded |a| (m/s^2);
-- (in the simulator itself, :class:`~swingup_sim.simulator.SimConfig`
-  ``torque_limit_scale``: the arm's joint torques clipped at the URDF effort limits.)
+- (in the simulator itself, :class:`~swingup_sim.simulator.SimConfig` ``limits`` and
+  ``torque_limit_scale``: the arm's joint torques clipped at the URDF effort limits, a
+  protective stop at its velocity limits.)
 
 :class:`ImperfectPlant` wraps a :class:`~swingup_sim.simulator.Simulator`: its
 ``step(a, f_N)`` applies the actuation imperfections to the commands and its ``state`` is
@@ -246,7 +247,7 @@ class ImperfectPlant:
     (:func:`measured`): the bar ``latency_s`` late plus noise. ``true_state`` is the
     simulator's own. The mismatch fields are the controller's business
     (:meth:`Imperfections.controller_bar`) and are ignored here. ``safe_stop``,
-    ``safe_stopping``, ``at_rest``, ``stats``, ``arm``, ``bar``, ``cfg`` and
+    ``safe_stopping``, ``fault``, ``at_rest``, ``stats``, ``arm``, ``bar``, ``cfg`` and
     ``travel_limits`` are the simulator's, each passed on explicitly.
     """
 
@@ -284,6 +285,10 @@ class ImperfectPlant:
     def safe_stopping(self) -> bool:
         return self.sim.safe_stopping
 
+    @property
+    def fault(self) -> Any:
+        return self.sim.fault
+
     def safe_stop(self) -> Any:
         return self.sim.safe_stop()
 
@@ -308,9 +313,9 @@ class ImperfectPlant:
         return self.sim.travel_limits
 
     def reset(self, theta_initial: float, pitch: float, theta_goal: float = math.nan,
-              pivot_x: float = math.nan) -> Any:
+              pivot_x: float = math.nan, pivot_z: float = math.nan) -> Any:
         """Reset the simulator and the imperfections' memories (at rest, bar held)."""
-        true = self.sim.reset(theta_initial, pitch, theta_goal, pivot_x)
+        true = self.sim.reset(theta_initial, pitch, theta_goal, pivot_x, pivot_z)
         self._latency.reset(true)
         force = true.normal_force  # the gripper holds the bar at reset
         self._force_delay.reset(force)

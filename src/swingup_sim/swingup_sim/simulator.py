@@ -12,15 +12,22 @@ joint accelerations through the 3x3 planar pivot Jacobian (rows x, z, pitch):
 ``J qdd_arm = xdd_des - Jdot qd``. The bar row then gives the bar's acceleration from the
 friction torque, the joint torques come from RNEA on the full model with that acceleration,
 and ABA with those torques (and the friction torque on the bar joint) is the forward
-dynamics that is integrated. By default the exact model is used (no actuator dynamics, no
-torque saturation): peak torques and velocities are *reported* against the URDF limits
-(:class:`RunStats`), not enforced. With ``torque_limit_scale`` > 0 the three arm torques
-are clipped to that fraction of the URDF ``effortLimit`` before ABA, so a demand beyond the
+dynamics that is integrated.
+
+Arm limits (``limits``). ``urdf`` (the default), the UR5 as the real robot enforces its
+URDF limits: the three arm torques are clipped to ``torque_limit_scale`` x the URDF
+``effortLimit`` before ABA (1.0 = the UR5's; 0 = no torque limit), so a demand beyond the
 motors' makes the pivot fall short of the commanded motion (and the PD terms then fight
 the resulting height and pitch errors). The friction state and the grip reaction of such a
 substep are still evaluated for the commanded motion (the bar row above); ABA integrates
-the bar under the clipped torques, and the next substep sees the realised motion. This is
-a departure from the paper's ideal pivot (Section III-A), off by default.
+the bar under the clipped torques, and the next substep sees the realised motion. And a
+joint whose |velocity| passes its URDF ``velocityLimit`` at the end of any substep triggers
+a *protective stop*, as on the robot: :attr:`Simulator.fault` records the joint, its speed
+and the limit (:class:`Fault`), and the simulator enters its safe state (below) within
+that same control period, braking under the same torque limits. ``none`` is the paper's
+ideal arm (Section III-A): the exact computed-torque plant, no saturation, no stop
+(``torque_limit_scale`` is ignored); peak torques and velocities are still *reported*
+against the URDF limits (:class:`RunStats`).
 
 Bar row. With the pivot's classical acceleration (ax, az) and the gripper's angular
 acceleration psi_ddot, the bar obeys ``I_p theta_ddot = tau_t + tau`` with the drive torque
@@ -59,19 +66,24 @@ the velocities; ``pivot_acceleration`` is the *realised* mean over the period,
 force, ``friction_torque``, ``holding_torque`` (= |tau_t|) and ``contact`` those of the last
 substep.
 
-Safe state (:meth:`Simulator.safe_stop`): the sim itself clamps the bar with
-``max_normal_force`` and brakes the pivot's horizontal motion at ``brake_deceleration``
-(harder if needed to stop inside the workspace) until the arm is at rest, ignoring the
-commands; :meth:`Simulator.reset` leaves it. Workspace: a step that brings the wrist within
-``singularity_margin`` of a singular boundary raises :class:`WorkspaceError`, and the
-simulator refuses to step until a reset.
+Safe state (:meth:`Simulator.safe_stop`, or a protective stop): the sim itself clamps the
+bar with ``max_normal_force`` and brakes the pivot's horizontal motion at
+``brake_deceleration`` (harder if needed to stop inside the workspace) until the arm is at
+rest, ignoring the commands; :meth:`Simulator.reset` leaves it. Workspace: a step that
+brings the wrist within ``singularity_margin`` of a singular boundary raises
+:class:`WorkspaceError` (and sets :attr:`Simulator.fault`), and the simulator refuses to
+step until a reset.
 
 Departures from the paper, and why: eq. (6)'s gravity sign follows eq. (3) (see
 :func:`swingup_core.bar.drive_torque`); eq. (7)'s band torque is replaced by the dissipative
 hold/breakaway rule (see :mod:`swingup_core.friction`); the grip reaction includes gravity by
 default and the linear capacity counts both jaws (above); the paper's ideal pivot (exactly
-horizontal, constant pitch) is realised by the arm up to the PD-corrected integration
-drift (about 1e-6 m in height, 1e-13 rad in pitch on a 100 m/s^2 profile).
+horizontal, constant pitch, any acceleration) is realised by the arm only with
+``limits: none``, up to the PD-corrected integration drift (about 1e-6 m in height, 1e-13
+rad in pitch on a 100 m/s^2 profile). By default the arm is the UR5 with its URDF limits
+(above): the paper's first case needs 1.41x the shoulder's effort limit and 3.11x the
+elbow's velocity limit on the ideal arm, so the limited arm stops it (protective stop)
+unless the controller keeps within the limits.
 """
 
 from __future__ import annotations
@@ -97,10 +109,29 @@ from swingup_core.plant import PlantState
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Velocity (m/s, rad/s) below which the arm and the bar count as at rest.
 REST_SPEED = 1e-6
+#: ``SimConfig.limits`` values: the UR5's URDF limits enforced, or the paper's ideal arm.
+LIMITS = ("urdf", "none")
 
 
 class WorkspaceError(RuntimeError):
     """The pivot reached the margin of the arm's workspace; the episode cannot continue."""
+
+
+@dataclass(frozen=True)
+class Fault:
+    """What stopped an episode (:attr:`Simulator.fault`).
+
+    ``kind``: ``protective_stop`` (``joint`` passed its URDF velocity limit: ``value`` its
+    speed and ``limit`` the limit, rad/s) or ``workspace`` (the pivot reached the margin of
+    the arm's reach: ``joint`` is "", ``value`` the pivot's x and ``limit`` the end of the
+    travel it passed, m). ``text``: the reason in words, naming all of them.
+    """
+
+    kind: str
+    joint: str
+    value: float
+    limit: float
+    text: str
 
 
 @dataclass(frozen=True)
@@ -133,11 +164,19 @@ class SimConfig:
         "largest per-jaw normal force the gripper applies (commands are clipped), N")
     singularity_margin: float = doc(
         "closest the wrist may come to a singular boundary of its reach, m")
+    limits: str = doc(
+        "arm limits: 'urdf' (the UR5's: torques saturate at torque_limit_scale x the URDF "
+        "effortLimit, a joint past its URDF velocityLimit triggers a protective stop) or "
+        "'none' (the paper's ideal arm: no saturation, no stop)")
     torque_limit_scale: float = doc(
-        "arm joint torques are clipped to this fraction of the URDF effortLimit before the "
-        "forward dynamics (0 = no limit, the ideal computed-torque arm; 1 = the UR5's), 1")
+        "with limits 'urdf': arm joint torques are clipped to this fraction of the URDF "
+        "effortLimit before the forward dynamics (1 = the UR5's; 0 = no torque limit); "
+        "ignored with limits 'none', 1")
 
     def __post_init__(self) -> None:
+        if self.limits not in LIMITS:
+            raise ValueError(f"limits must be one of {', '.join(LIMITS)} ('urdf': the UR5's "
+                             f"URDF limits, 'none': the ideal arm), got {self.limits!r}")
         require_positive(
             self, "physics_dt", "control_dt", "brake_deceleration", "max_normal_force"
         )
@@ -256,9 +295,12 @@ class Simulator:
         self._g_reaction = bar.gravity if cfg.physical_reaction else 0.0
         self._fid = self.arm.pivot_frame
         self._substeps = cfg.substeps
-        # Joint torque limits (None: the ideal arm); floats for the inner loop.
-        scale = cfg.torque_limit_scale
+        # Joint torque and speed limits (None: the ideal arm); floats for the inner loop.
+        limited = cfg.limits == "urdf"
+        scale = cfg.torque_limit_scale if limited else 0.0
         self._tmax = tuple(float(x) * scale for x in self.arm.effort_limit) if scale else None
+        self._vlim = tuple(float(x) for x in self.arm.velocity_limit) if limited else None
+        self._vmax = self._vlim  # the speed check while armed (None once tripped)
 
     # ----------------------------------------------------------------------------- API
 
@@ -286,6 +328,11 @@ class Simulator:
         )
 
     @property
+    def fault(self) -> Fault | None:
+        """What stopped the episode (protective stop, workspace), None while none did."""
+        return self._fault
+
+    @property
     def safe_stopping(self) -> bool:
         """True once :meth:`safe_stop` was called (until the next reset)."""
         return self._safe
@@ -307,12 +354,13 @@ class Simulator:
         return max(abs(x) for x in speeds) < REST_SPEED and held
 
     def reset(self, theta_initial: float, pitch: float, theta_goal: float = math.nan,
-              pivot_x: float = math.nan) -> SimState:
+              pivot_x: float = math.nan, pivot_z: float = math.nan) -> SimState:
         """Arm at rest with gripper pitch ``pitch``, bar at rest at ``theta_initial``, held.
 
         The pivot goes to :func:`swingup_core.arm.default_pivot` (or the configured point);
         a finite ``pivot_x`` (m) moves it along the horizontal line of the default pivot,
-        so that a swing whose pivot runs one way can start at the other end of the travel.
+        so that a swing whose pivot runs one way can start at the other end of the travel,
+        and a finite ``pivot_z`` (m) moves that line up or down (NaN: the default height).
         Raises ValueError with the reason if that is out of the arm's reach. Starts a new
         episode; the normal force starts at ``max_normal_force`` (the bar is held).
         """
@@ -323,6 +371,8 @@ class Simulator:
                                                                            cfg.pivot_z)
         if math.isfinite(pivot_x):
             pivot = (float(pivot_x), pivot[1])
+        if math.isfinite(pivot_z):
+            pivot = (pivot[0], float(pivot_z))
         q_arm = arm_model.inverse_kinematics(self.arm, pivot, pitch, cfg.singularity_margin)
         self._q = np.append(q_arm, theta_initial)
         self._v = np.zeros(self._model.nv)
@@ -331,6 +381,8 @@ class Simulator:
         self._theta_goal = float(theta_goal)
         self._safe = False
         self._faulted = False
+        self._fault: Fault | None = None
+        self._vmax = self._vlim  # the protective stop is armed again
         self._step = 0
         self._episode += 1
         self._slip_count = self._slip_events = 0
@@ -365,7 +417,8 @@ class Simulator:
         vx_start = self._state.pivot_velocity
         substep = self._substep
         for _ in range(self._substeps):
-            substep(pivot_acceleration, fn)
+            if substep(pivot_acceleration, fn):  # a protective stop: clamp from now on
+                self._fn = fn = f_max
         self._step += 1
         slip = self._reaction > linear_capacity(fn, self.bar.mu)
         self._count_slip(slip)
@@ -390,11 +443,12 @@ class Simulator:
         self._tau_t = self.bar.mgl * math.sin(self._psi_ref + theta)  # eq. (3) with a = 0
         self._tau_f, self._contact, _ = joint_friction(0.0, self._tau_t, self._fn, *self._fric)
 
-    def _substep(self, a_cmd: float, fn: float) -> None:
+    def _substep(self, a_cmd: float, fn: float) -> bool:
         """One physics substep: computed-torque arm, friction, RNEA, ABA, leapfrog.
 
         Written for speed (it is the inner loop): Python floats instead of small numpy
-        arrays, one call per Pinocchio quantity, preallocated numpy inputs.
+        arrays, one call per Pinocchio quantity, preallocated numpy inputs. True when a
+        joint passed its velocity limit in it (the protective stop has begun).
         """
         model, data, q, v = self._model, self._data, self._q, self._v
         fid, h = self._fid, self._h
@@ -461,7 +515,8 @@ class Simulator:
             if tau_f * vb_new > 0.0 or (vb * vb_new < 0.0 and fn > 0.0):
                 vb_new, tau_f, contact = stop_at_zero(vb, tau_t, tau_f, fn, fric[0], fric[1],
                                                       ip, h)
-        v[0], v[1], v[2], v[3] = v0 + a0 * h, v1 + a1 * h, v2 + a2 * h, vb_new
+        n0, n1, n2 = v0 + a0 * h, v1 + a1 * h, v2 + a2 * h
+        v[0], v[1], v[2], v[3] = n0, n1, n2, vb_new
         np.multiply(v, h, out=self._dq)
         self._q = pin.integrate(model, q, self._dq)
         # Eqs. (9)-(10): COM acceleration with the full pivot acceleration, grip reaction.
@@ -487,6 +542,26 @@ class Simulator:
             pk[4] = abs(v1)
         if abs(v2) > pk[5]:
             pk[5] = abs(v2)
+        # The protective stop: three float comparisons while armed (limits 'urdf').
+        vmax = self._vmax
+        if vmax is not None and (abs(n0) > vmax[0] or abs(n1) > vmax[1] or abs(n2) > vmax[2]):
+            self._protective_stop((n0, n1, n2))
+            return True
+        return False
+
+    def _protective_stop(self, speeds: tuple[float, float, float]) -> None:
+        """A joint passed its URDF velocity limit: record the fault, enter the safe state."""
+        vlim = self._vlim
+        ratios = [abs(w) / lim for w, lim in zip(speeds, vlim, strict=True)]
+        k = ratios.index(max(ratios))
+        joint, speed, limit = arm_model.ARM_JOINTS[k], abs(speeds[k]), vlim[k]
+        self._vmax = None  # once per episode: the braking arm may stay past it a while
+        self._fault = Fault(
+            "protective_stop", joint, speed, limit,
+            f"protective stop: {joint} reached {speed:.3f} rad/s, past its velocity limit "
+            f"{limit:.3f} rad/s (x{speed / limit:.4f}) at step {self._step + 1} "
+            f"(t = {(self._step + 1) * self.cfg.control_dt:.3f} s); bar clamped, arm braking")
+        self.safe_stop()
 
     def _brake_acceleration(self, px: float, vx: float) -> float:
         """Safe state: decelerate the pivot at ``brake_deceleration``, or harder if needed to
@@ -554,8 +629,15 @@ class Simulator:
     def _check_workspace(self) -> None:
         if self._margin < self.cfg.singularity_margin:
             self._faulted = True
-            raise WorkspaceError(
-                f"step {self._step}: the pivot reached x = {self._state.pivot_position:.3f} m, "
-                f"{self._margin * 1e3:.1f} mm from the arm's singular reach (margin "
-                f"{self.cfg.singularity_margin * 1e3:.0f} mm); reset the simulator"
-            )
+            x = self._state.pivot_position
+            text = (f"step {self._step}: the pivot reached x = {x:.3f} m, "
+                    f"{self._margin * 1e3:.1f} mm from the arm's singular reach (margin "
+                    f"{self.cfg.singularity_margin * 1e3:.0f} mm); reset the simulator")
+            try:
+                low, high = self.travel_limits
+                limit = high if abs(x - high) <= abs(x - low) else low
+            except ValueError:  # no travel at all left at this height and pitch
+                limit = math.nan
+            if self._fault is None or self._fault.kind != "protective_stop":
+                self._fault = Fault("workspace", "", x, limit, text)
+            raise WorkspaceError(text)
