@@ -23,9 +23,10 @@ from graph import Graph
 from graph_helpers import regrasp, start_graph
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
 from std_msgs.msg import UInt64
 
-from swingup_interfaces.msg import ControllerPhase, GripperCommand, ObjectState
+from swingup_interfaces.msg import ControllerPhase, GripperCommand, ObjectState, SimStatus
 from swingup_interfaces.srv import Regrasp
 from swingup_supervisor.regrasp_client import as_dict, build_request
 
@@ -268,3 +269,61 @@ def test_recorder_killed_mid_swing(client_node, graph, watch, tmp_path: Path) ->
     again = regrasp(client_node, -80.0, 110.0, 130.0)
     assert again["success"] and again["recorded"], again
     assert finalised(again["bag"])["message_count"] > 0
+
+
+def test_protective_stop_ends_the_regrasp_with_its_reason(client_node, tmp_path: Path) -> None:
+    """Issue 12: the simulator enforces the UR5's URDF limits (the default). The paper's
+    case 1 on the controller's unlimited law (``controller.arm_limits: none``; on a branch
+    without that parameter, today's law, the same) drives the elbow past its 3.15 rad/s
+    within the swing: the simulator clamps the bar, brakes the arm within its torque limits
+    and holds it; the regrasp ends as PROTECTIVE_STOP with the joint, its speed and the
+    limit in its words, /swingup/sim/fault says the same, and the episode bag has it."""
+    bags = tmp_path / "bags"
+    faults: list[SimStatus] = []
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    client_node.create_subscription(SimStatus, "/swingup/sim/fault", faults.append, latched)
+    graph = Graph(log_dir=tmp_path / "logs", env=ros_env())
+    try:
+        graph.start("simulator")
+        graph.start("controller", params=["controller.arm_limits:=none"])
+        graph.start("bag_recorder", params=[f"bag_root:={bags}"])
+        graph.start("supervisor", params=[f"bag_dir:={bags}"])
+        result = regrasp(client_node, 80.0, -110.0, 130.0)
+        spin_both([client_node], lambda: bool(faults), 10)
+    finally:
+        graph.stop()
+    assert result["reason"] == "PROTECTIVE_STOP" and result["outcome"] == "FAILED", result
+    for words in ("protective stop", "elbow_joint", "rad/s", "velocity limit 3.150 rad/s"):
+        assert words in result["message"], (words, result["message"])
+    assert result["limiting_joint"] == "elbow_joint", result
+    assert 1.0 < result["peak_joint_speed_ratio"] < 1.01, result  # stopped as it passed
+    assert result["peak_joint_effort_ratio"] <= 1.0 + 1e-9, result  # saturated, never beyond
+    # The latched fault topic: the same HELD status.
+    assert len(faults) == 1, faults
+    fault = faults[0]
+    assert fault.state == SimStatus.HELD and fault.fault == SimStatus.FAULT_PROTECTIVE_STOP
+    assert fault.joint == "elbow_joint" and fault.value > fault.limit == 3.15, fault
+    assert fault.text in result["message"]
+    assert fault.limiting_joint == "elbow_joint"
+    # The episode's bag holds the fault and the true joint states, braked within the limits.
+    assert result["recorded"], result
+    bag = Path(result["bag"])
+    assert_finalised(bag)
+    msgs: dict[str, list] = {}
+    with AnyReader([bag]) as reader:
+        for connection, _t, raw in reader.messages():
+            msgs.setdefault(connection.topic, []).append(
+                reader.deserialize(raw, connection.msgtype))
+    (recorded_fault,) = msgs["/swingup/sim/fault"]
+    assert recorded_fault.joint == "elbow_joint"
+    assert recorded_fault.episode == fault.episode
+    joints = msgs["/joint_states"]
+    assert list(joints[-1].name[:3]) == ["shoulder_lift_joint", "elbow_joint", "wrist_1_joint"]
+    limits = (150.0, 150.0, 28.0)  # the UR5 URDF's effort limits
+    assert max(abs(e) / lim for j in joints
+               for e, lim in zip(j.effort[:3], limits, strict=True)) <= 1.0 + 1e-9
+    assert max(abs(j.velocity[1]) for j in joints) > 3.0  # the true velocities, at the stop
+    assert max(abs(v) for v in joints[-1].velocity[:3]) < 1e-3  # braked to rest
+    states = msgs["/swingup/object_state"]
+    assert states[-1].safe_stop and states[-1].normal_force == 100.0

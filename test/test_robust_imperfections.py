@@ -174,7 +174,8 @@ class _Recorder:
             linear_slip=False, linear_slip_count=0, joint_positions=(0.0, 0.0, 0.0, theta),
             joint_velocities=(0.0, 0.0, 0.0, theta_dot))
 
-    def reset(self, theta_initial, pitch, theta_goal=math.nan, pivot_x=math.nan):
+    def reset(self, theta_initial, pitch, theta_goal=math.nan, pivot_x=math.nan,
+              pivot_z=math.nan):
         self.state = self._state(0)
         return self.state
 
@@ -271,7 +272,10 @@ def test_the_torque_limit_clips_the_arm_torques():
                                     SimConfig())
     peaks = {}
     for scale in (0.0, 1.0, 0.6):
-        sim = Simulator(BAR, SimConfig(torque_limit_scale=scale))
+        # scale 0 here: the ideal arm (limits none; under the default limits urdf, 0 would
+        # lift only the torque limit and keep the protective stop at the speed limits).
+        cfg = SimConfig(limits="none") if scale == 0.0 else SimConfig(torque_limit_scale=scale)
+        sim = Simulator(BAR, cfg)
         sim.reset(regrasp.theta_initial, regrasp.pitch, regrasp.theta_goal, regrasp.pivot_x)
         for _ in range(60):
             sim.step(-40.0, 2.0)

@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt64
 from visualization_msgs.msg import MarkerArray
 
+from swingup_core.arm import ARM_JOINTS
 from swingup_interfaces.msg import GripperCommand, ObjectState, SimStatus
 from swingup_interfaces.srv import ResetSim
 
@@ -59,8 +60,11 @@ def spin_until(node: Node, predicate: Callable[[], bool], timeout: float) -> boo
 
 
 def profile(k: int) -> tuple[float, float]:
-    """A deterministic command sequence: a swing with a grip that slips, then clamps."""
-    a = 15.0 * math.sin(2.0 * math.pi * k / 200.0)
+    """A deterministic command sequence: a swing with a grip that slips, then clamps.
+
+    10 m/s^2 (0.64 m/s at most): within the UR5's URDF limits (the default sim.limits urdf);
+    at 15 the elbow passed its speed limit and the protective stop ended the run."""
+    a = 10.0 * math.sin(2.0 * math.pi * k / 200.0)
     return a, (0.5 if k < 250 else 60.0)
 
 
@@ -193,18 +197,26 @@ def test_reset_service_starts_a_new_episode(client: Node, nodes) -> None:
 
     bad = call(theta_initial=math.inf, pitch=1.0, theta_goal=0.0)
     assert not bad.success and "finite" in bad.message
-    ok = call(theta_initial=0.5, pitch=2.0, theta_goal=math.nan)
+    ok = call(theta_initial=0.5, pitch=2.0, theta_goal=math.nan, pivot_z=math.nan)
     assert ok.success and ok.episode == driver.episode + 1
     assert spin_until(client, lambda: driver.last.episode == ok.episode, 10)
     assert driver.last.step == 0 and driver.last.theta == pytest.approx(0.5)
     assert driver.last.pivot_position == pytest.approx(ok.pivot_position)
     assert math.isnan(driver.last.energy_goal)
+    # pivot_z moves the start line (NaN: the default height); out of reach is refused.
+    high = call(theta_initial=0.5, pitch=2.0, theta_goal=math.nan, pivot_x=0.5, pivot_z=0.2)
+    assert high.success and high.pivot_position == pytest.approx(0.5)
+    far = call(theta_initial=0.5, pitch=2.0, theta_goal=math.nan, pivot_z=5.0)
+    assert not far.success and "out of reach" in far.message
 
 
 def test_safe_stop_when_the_commands_stop_mid_swing(client: Node, nodes) -> None:
     # Node-prefixed: a plain -p loses against sim.yaml's node-specific entries.
     statuses = _statuses(client)
-    nodes([*NODE, "-p", "simulator:command_timeout:=0.3"], "sim", env=_env())
+    # The ideal arm (sim.limits none): 1 m/s would bring the elbow close to its URDF speed
+    # limit, and this test is about the watchdog, not the protective stop.
+    nodes([*NODE, "-p", "simulator:command_timeout:=0.3", "-p", "sim.limits:=none"], "sim",
+          env=_env())
     _until_idle(client, statuses)
     driver = LockstepDriver(client, 100, command=lambda k: (10.0, 0.5))
     assert spin_until(client, driver.done, 60)
@@ -222,6 +234,44 @@ def test_safe_stop_when_the_commands_stop_mid_swing(client: Node, nodes) -> None
     assert held.fault == SimStatus.FAULT_WATCHDOG and held.limit == pytest.approx(0.3)
     assert held.value > 0.3 and held.episode == moving.episode
     assert [m.state for m in statuses] == [SimStatus.IDLE, SimStatus.RUNNING, SimStatus.HELD]
+
+
+def test_protective_stop_held_with_the_joint_its_speed_and_the_limit(client: Node,
+                                                                    nodes) -> None:
+    """The default sim.limits urdf: pushed on at 20 m/s^2, the elbow passes its 3.15 rad/s;
+    the simulator clamps the bar and brakes on its own (commands ignored), then says HELD
+    (FAULT_PROTECTIVE_STOP) with the joint, its speed and the limit, on the status topic and
+    on the latched /swingup/sim/fault. /joint_states carries the true velocities and the
+    saturated efforts."""
+    statuses = _statuses(client)
+    faults: list[SimStatus] = []
+    joints: list[JointState] = []
+    client.create_subscription(SimStatus, "/swingup/sim/fault", faults.append, LATCHED)
+    client.create_subscription(JointState, "/joint_states", joints.append, QOS)
+    nodes([*NODE, "-p", "simulator:command_timeout:=600.0"], "sim", env=_env())
+    _until_idle(client, statuses)
+    driver = LockstepDriver(client, 5000, command=lambda k: (20.0, 0.5))
+    assert spin_until(client, lambda: statuses and statuses[-1].state == SimStatus.HELD, 120)
+    assert spin_until(client, lambda: bool(faults), 10)
+    held = statuses[-1]
+    assert [m.state for m in statuses] == [SimStatus.IDLE, SimStatus.RUNNING, SimStatus.HELD]
+    assert held.fault == SimStatus.FAULT_PROTECTIVE_STOP
+    assert held.joint == "elbow_joint" and held.limit == 3.15 and held.value > 3.15
+    for words in ("protective stop", "elbow_joint", f"{held.value:.3f} rad/s",
+                  "velocity limit 3.150 rad/s"):
+        assert words in held.text, (words, held.text)
+    assert held.limiting_joint == "elbow_joint"
+    assert 1.0 < held.peak_joint_speed_ratio < 1.01 and held.peak_joint_effort_ratio <= 1.0
+    (fault,) = faults
+    assert (fault.episode, fault.step, fault.text) == (held.episode, held.step, held.text)
+    # Braked to rest and clamped, whatever the driver commanded (0.5 N, pushing on).
+    spin_until(client, lambda: False, 0.3)
+    assert driver.last.safe_stop and driver.last.normal_force == 100.0
+    assert abs(driver.last.pivot_velocity) < 1e-6
+    assert max(abs(j.velocity[1]) for j in joints) > 3.0
+    assert max(abs(v) for v in joints[-1].velocity[:3]) < 1e-6
+    assert all(abs(j.effort[k]) <= lim * (1 + 1e-12) for j in joints
+               for k, lim in enumerate((150.0, 150.0, 28.0)))
 
 
 def _statuses(client: Node) -> list[SimStatus]:
@@ -264,11 +314,15 @@ def test_status_idle_running_at_rest_and_the_reset_first_publish_time(client: No
     at_rest = statuses[2]
     assert (at_rest.state, at_rest.step, at_rest.fault) == (SimStatus.AT_REST, 5,
                                                             SimStatus.FAULT_NONE)
+    # The episode against the URDF limits: the arm held still against gravity.
+    assert at_rest.peak_joint_speed_ratio < 1e-3 < at_rest.peak_joint_effort_ratio < 1.0
+    assert at_rest.limiting_joint in ARM_JOINTS
+    assert math.isnan(statuses[1].peak_joint_speed_ratio) and statuses[1].limiting_joint == ""
     reset = client.create_client(ResetSim, "/swingup/sim/reset")
     assert reset.wait_for_service(timeout_sec=30)
     before = time.time_ns()
     future = reset.call_async(ResetSim.Request(theta_initial=0.5, pitch=2.0,
-                                               theta_goal=math.nan))
+                                               theta_goal=math.nan, pivot_z=math.nan))
     assert spin_until(client, future.done, 30)
     ok = future.result()
     assert ok.success
@@ -282,7 +336,10 @@ def test_status_idle_running_at_rest_and_the_reset_first_publish_time(client: No
 def test_held_with_the_fault_at_the_workspace_edge(client: Node, nodes) -> None:
     statuses = _statuses(client)
     # No watchdog: a slow answer from this process must not end the run before the edge.
-    nodes([*NODE, "-p", "simulator:command_timeout:=600.0"], "sim", env=_env())
+    # The ideal arm (sim.limits none): on the UR5's limits the elbow would pass its speed
+    # limit (a protective stop, test_protective_stop_...) long before the edge.
+    nodes([*NODE, "-p", "simulator:command_timeout:=600.0", "-p", "sim.limits:=none"], "sim",
+          env=_env())
     _until_idle(client, statuses)
     driver = LockstepDriver(client, 5000, command=lambda k: (10.0, 100.0))
     assert spin_until(client, lambda: statuses and statuses[-1].state == SimStatus.HELD, 120)

@@ -1,7 +1,8 @@
 """``scripts/demo``: the main job. Start the graph, regrasp once through the supervisor, stop.
 
 With no arguments it runs the paper's first case: 80 deg -> -110 deg at pitch 130 deg,
-Gamma = 80, delta = 5 (config/controller.yaml), friction on. It starts the simulator, the
+Gamma = 80, delta = 5 (config/controller.yaml), friction on, on the UR5 with its URDF
+limits enforced (``--ideal-arm``: the paper's ideal arm). It starts the simulator, the
 controller, the supervisor and the bag recorder as processes, requests the regrasp over
 ``/swingup/regrasp``, prints the result, and stops every node (SIGINT first, so the bag is
 finalised). Ctrl-C or SIGTERM at any moment does the same. Exit code 0 only on success.
@@ -20,7 +21,7 @@ from pathlib import Path
 import rclpy
 from graph import Graph
 
-from swingup_bringup.nodes import friction_profiles
+from swingup_bringup.nodes import arm_profiles, friction_profiles
 from swingup_supervisor.regrasp_client import as_dict, build_request, call, describe
 from swingup_supervisor.service_call import CallError
 
@@ -41,6 +42,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--no-bag", action="store_true", help="do not record")
     p.add_argument("--friction", choices=("on", "off"), default="on",
                    help="torsional friction at the pivot (default on, the paper's model)")
+    p.add_argument("--ideal-arm", action="store_true",
+                   help="the paper's ideal arm: the simulator enforces none of the UR5's "
+                        "URDF limits (no torque saturation, no protective stop: sim.limits "
+                        "none) and the controller runs the law and planner that ignore them "
+                        "(controller.arm_limits none); the paper's case then catches at "
+                        "~0.33 s. Default: the UR5 with its limits")
     p.add_argument("--json", action="store_true",
                    help="last line: one JSON object with the result")
     return p
@@ -61,8 +68,9 @@ def _raise_interrupt(_sig: int, _frame: object) -> None:
 
 def start_graph(graph: Graph, args: argparse.Namespace) -> None:
     # --friction off is the node table's friction_off profile (as the launch file's
-    # friction:=false): no kinetic friction in the simulator and the paper's bare law.
-    profiles = friction_profiles(args.friction)
+    # friction:=false): no kinetic friction in the simulator and the paper's bare law;
+    # --ideal-arm its ideal_arm profile (ideal_arm:=true): no URDF limits on either side.
+    profiles = (*friction_profiles(args.friction), *arm_profiles(args.ideal_arm))
     graph.start("simulator", profiles=profiles)
     graph.start("controller", profiles=profiles)
     if not args.no_bag:
@@ -77,8 +85,9 @@ def run(args: argparse.Namespace) -> int:
     theta_from, theta_to, pitch = resolve_case(args)
     logs = Path(tempfile.mkdtemp(prefix="swingup-demo-"))
     pitch_text = "automatic" if pitch is None else f"{pitch:g} deg"
+    arm = "the ideal arm (no limits)" if args.ideal_arm else "the UR5 with its URDF limits"
     print(f"demo: regrasp {theta_from:g} deg -> {theta_to:g} deg, pitch {pitch_text}, "
-          f"friction {args.friction}; node logs in {logs}", flush=True)
+          f"friction {args.friction}, {arm}; node logs in {logs}", flush=True)
     graph = Graph(log_dir=logs)
     result = None
     try:
@@ -111,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(result if result is not None else {
             "success": False, "message": "no result (interrupted or no supervisor)",
             "theta_final_deg": None, "theta_dot_final": None, "catch_time_s": None,
-            "pitch_deg": pitch, "bag": None}))
+            "pitch_deg": pitch, "bag": None, "peak_joint_speed_ratio": None,
+            "peak_joint_effort_ratio": None, "limiting_joint": None}))
     return 0 if result is not None and result["success"] else 1
 
 

@@ -1,11 +1,14 @@
 """The whole graph on a full ROS 2 Jazzy install: ``ros2 launch swingup_bringup
-swingup.launch.py [friction:=false]``.
+swingup.launch.py [friction:=false] [ideal_arm:=true]``.
 
 Every node, its package, executable and parameter files come from the one table,
 ``swingup_bringup.nodes`` (which ``scripts/demo`` and ``scripts/<node>`` read too, through
 scripts/lib/graph.py); each file comes from the share directory of the package that owns it.
 ``friction:=false`` is the table's ``friction_off`` profile: the simulator without kinetic
 friction *and* the controller on the paper's bare law, as ``scripts/demo --friction off``.
+``ideal_arm:=true`` is its ``ideal_arm`` profile: the paper's ideal arm, no URDF limits in
+the simulator (``sim.limits: none``) *and* the controller's law and planner that ignore them
+(``controller.arm_limits: none``), as ``scripts/demo --ideal-arm``.
 """
 
 from pathlib import Path
@@ -16,7 +19,13 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from swingup_bringup.nodes import CONFIG_OWNER, NODES, friction_profiles, overrides
+from swingup_bringup.nodes import (
+    CONFIG_OWNER,
+    NODES,
+    arm_profiles,
+    friction_profiles,
+    overrides,
+)
 
 
 def _config(file: str) -> str:
@@ -24,7 +33,8 @@ def _config(file: str) -> str:
 
 
 def _nodes(context, *_args, **_kwargs) -> list:
-    profiles = friction_profiles(LaunchConfiguration("friction").perform(context))
+    profiles = (*friction_profiles(LaunchConfiguration("friction").perform(context)),
+                *arm_profiles(LaunchConfiguration("ideal_arm").perform(context)))
     actions = []
     for name, spec in NODES.items():
         parameters: list = [_config(f) for f in spec.files]
@@ -41,5 +51,10 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("friction", default_value="true",
                               description="kinetic torsional friction at the pivot; false "
                                           "also runs the controller's bare law (eq. 15)"),
+        DeclareLaunchArgument("ideal_arm", default_value="false",
+                              description="true: the paper's ideal arm, no UR5 URDF limits "
+                                          "in the simulator (sim.limits none) and the "
+                                          "controller's unlimited law and planner "
+                                          "(controller.arm_limits none)"),
         OpaqueFunction(function=_nodes),
     ])

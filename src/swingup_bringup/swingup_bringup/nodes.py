@@ -4,7 +4,8 @@ Pure Python (no launch, no rclpy): ``launch/swingup.launch.py`` turns it into la
 ``Node`` actions (parameter files from each owner's ``share/<pkg>/config``), and
 ``scripts/lib/graph.py`` into command lines (parameter files from the checkout's
 ``config/``). Both apply the same profiles, so ``ros2 launch ... friction:=false``,
-``scripts/demo --friction off`` and the tests' frictionless graph mean the same thing.
+``scripts/demo --friction off`` and the tests' frictionless graph mean the same thing, and
+``ros2 launch ... ideal_arm:=true`` and ``scripts/demo --ideal-arm`` too.
 
 A node started with no parameter file at all runs on the same values (every parameter is
 declared with its default from the shipped file, ``swingup_core.params.shipped``); the files
@@ -55,6 +56,14 @@ PROFILES: dict[str, dict[str, dict[str, Any]]] = {
         "simulator": {"sim.friction_enabled": False},
         "controller": {"controller.law": "paper"},
     },
+    # The paper's ideal arm (Section III-A) on both sides: the simulator enforces none of
+    # the UR5's URDF limits (no torque saturation, no protective stop) and the controller
+    # runs today's law and planner, which do not keep within them (the paper's case
+    # catches at ~0.33 s, with 3.1x the elbow's speed limit).
+    "ideal_arm": {
+        "simulator": {"sim.limits": "none"},
+        "controller": {"controller.arm_limits": "none"},
+    },
 }
 
 
@@ -79,6 +88,17 @@ def friction_profiles(friction: bool | str) -> tuple[str, ...]:
     if text in ("false", "off", "0"):
         return ("friction_off",)
     raise ValueError(f"friction must be true or false, got {friction!r}")
+
+
+def arm_profiles(ideal_arm: bool | str) -> tuple[str, ...]:
+    """The profiles of the launch file's ``ideal_arm`` argument (``true``/``false``) and of
+    ``scripts/demo --ideal-arm``: ``ideal_arm`` or none (the UR5 with its URDF limits)."""
+    text = str(ideal_arm).strip().lower()
+    if text in ("false", "off", "0", ""):
+        return ()
+    if text in ("true", "on", "1"):
+        return ("ideal_arm",)
+    raise ValueError(f"ideal_arm must be true or false, got {ideal_arm!r}")
 
 
 def ros_value(value: Any) -> str:

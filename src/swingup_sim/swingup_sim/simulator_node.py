@@ -11,14 +11,20 @@ override, which would lose against node-named entries).
 Interfaces (reliable QoS, keep-last 10):
 
 - publishes ``/swingup/object_state`` (ObjectState), ``/clock`` (sim time), ``/joint_states``
-  (the 3 arm joints and ``bar_joint``; effort = arm torques and the jaws' friction torque),
+  (the 3 arm joints and ``bar_joint``, the true state even when imperfections make the
+  published ObjectState a measured one; velocity = the true joint velocities, effort = the
+  arm torques applied, after saturation, and the jaws' friction torque),
   ``/swingup/markers`` (arm links, gripper, bar; every ``marker_decimation`` steps) and
   ``/swingup/sim/ignored_commands`` (std_msgs/UInt64, transient-local: how many commands
   were ignored so far) and ``/swingup/sim/status`` (SimStatus, transient-local depth 1, on
   change only, never per step): IDLE after a reset until the episode moves, RUNNING while
   it steps, AT_REST once its arm is at rest with the bar held under an idle command (DONE,
   ABORTED, IDLE: the stepping has ended), HELD with the fault when a fault stopped it (the
-  workspace edge at once; the watchdog once its safe stop has braked the arm to rest);
+  workspace edge at once; the watchdog and the protective stop once the safe stop has
+  braked the arm to rest). AT_REST and HELD carry the episode's peak joint speed and
+  effort ratios against the URDF limits and the limiting joint. Every HELD (a fault) also
+  goes out on ``/swingup/sim/fault`` (SimStatus, transient-local depth 1: a late
+  subscriber gets the last fault);
 - subscribes ``/swingup/command`` (GripperCommand);
 - serves ``/swingup/sim/reset`` (ResetSim): a new episode. Its ``first_publish_time`` is
   the system clock (``time.time_ns()``) just before the episode's first message (its IDLE
@@ -40,7 +46,13 @@ arm or bar is not at rest), the node puts the simulator in its safe state
 (:meth:`~swingup_sim.simulator.Simulator.safe_stop`: bar clamped at ``max_normal_force``,
 pivot braked to rest) and steps it itself in real time, publishing every state, until the
 arm is at rest; then it keeps re-publishing. Commands are ignored until the next reset.
-Its status is HELD (FAULT_WATCHDOG) once the arm is at rest. If the pivot reaches the edge
+Its status is HELD (FAULT_WATCHDOG) once the arm is at rest.
+
+Protective stop (``sim.limits: urdf``, the default): when a joint passes its URDF velocity
+limit the simulator clamps the bar and brakes the arm itself (``Simulator.fault``); the node
+logs it, steps the braking in real time as for the watchdog (commands are ignored until the
+next reset) and publishes HELD (FAULT_PROTECTIVE_STOP: the joint, its speed, the limit and
+the reason naming them) once the arm is at rest. If the pivot reaches the edge
 of the arm's workspace the simulator refuses to continue; the node logs it, publishes HELD
 (FAULT_WORKSPACE, the pivot's x and the limit it passed) and keeps re-publishing the last
 state until a reset.
@@ -83,6 +95,7 @@ JOINT_TOPIC = "/joint_states"
 CLOCK_TOPIC = "/clock"
 IGNORED_TOPIC = "/swingup/sim/ignored_commands"
 STATUS_TOPIC = "/swingup/sim/status"
+FAULT_TOPIC = "/swingup/sim/fault"
 FRAME = "world"
 #: Phases of a regrasp in motion (GripperCommand): the watchdog guards these.
 ACTIVE_PHASES = frozenset(
@@ -119,6 +132,21 @@ class NodeConfig:
             raise ValueError(f"marker_decimation must be >= 1, got {self.marker_decimation}")
 
 
+def limit_figures(stats) -> tuple[float, float, str]:
+    """(peak joint speed ratio, peak joint effort ratio, limiting joint) of a RunStats.
+
+    RunStats' own ``peak_speed_ratio``, ``peak_effort_ratio`` and ``limiting_joint`` when it
+    has them (issue 12); until then the same figures from its peaks."""
+    if hasattr(stats, "limiting_joint"):
+        return (float(stats.peak_speed_ratio), float(stats.peak_effort_ratio),
+                str(stats.limiting_joint))
+    speed = stats.peak_velocity / stats.velocity_limit
+    effort = stats.torque_ratio
+    worst = np.maximum(speed, effort)
+    joint = arm_model.ARM_JOINTS[int(np.argmax(worst))] if worst.max() > 0.0 else ""
+    return float(speed.max()), float(effort.max()), joint
+
+
 def _stamp(t: float) -> TimeMsg:
     sec, nanosec = divmod(round(t * 1e9), 1_000_000_000)
     return TimeMsg(sec=sec, nanosec=nanosec)
@@ -149,6 +177,7 @@ class SimulatorNode(Node):
         first = int(time.time() * 10.0) % 2**31
         self.sim = Simulator(self.bar, self.cfg, first_episode=first)
         self.sim = self._imperfect(self.sim)  # imperfections.*: all off by default
+        self._measured = isinstance(self.sim, ImperfectPlant)  # /joint_states: the true one
         ros_params.guard(self, {"bar.": BarParams, "sim.": SimConfig, "": NodeConfig,
                                 "imperfections.": Imperfections})  # a bad value: why
         n = self.node_cfg
@@ -163,6 +192,7 @@ class SimulatorNode(Node):
         self._last_valid = time.monotonic()
         self._published = False  # a state went out since the last re-publish tick
         self._faulted = False
+        self._stop_seen = False  # the episode's safe stop has been seen (one log, one timer)
         self._status = SimStatus.IDLE
         self._watchdog = (math.nan, n.command_timeout)  # (waited, limit) of the safe stop, s
         self._run_timer = None
@@ -226,6 +256,7 @@ class SimulatorNode(Node):
         self._pub_markers = pub(MarkerArray, MARKER_TOPIC, qos, event_callbacks=quiet)
         self._pub_ignored = pub(UInt64, IGNORED_TOPIC, latched, event_callbacks=quiet)
         self._pub_status = pub(SimStatus, STATUS_TOPIC, latched, event_callbacks=quiet)
+        self._pub_fault = pub(SimStatus, FAULT_TOPIC, latched, event_callbacks=quiet)
         # A deep command queue: stale or foreign commands arriving in a burst while this
         # process is descheduled must not push the one real answer out of a keep-last 10.
         commands = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
@@ -305,13 +336,14 @@ class SimulatorNode(Node):
             # x = 0 is the robot's own axis, never a pivot: 0 (the field's default) = default.
             pivot_x = request.pivot_x if request.pivot_x != 0.0 else math.nan
             state = self.sim.reset(request.theta_initial, request.pitch, request.theta_goal,
-                                   pivot_x)
+                                   pivot_x, request.pivot_z)  # pivot_z: NaN = default
         except ValueError as exc:
             response.success, response.message = False, str(exc)
             response.episode = self.sim.state.episode
             response.pivot_position = self.sim.state.pivot_position
             return response
         self._faulted = False
+        self._stop_seen = False
         # Sim time goes on across episodes (each restarts the simulator's own t at 0), so
         # /clock never jumps back for the nodes and bags that run on it.
         self._t_offset = self._last_t + self.cfg.control_dt
@@ -383,7 +415,7 @@ class SimulatorNode(Node):
             self._run_steps += 1
         if self.sim.safe_stopping:
             if self.sim.at_rest and self._status != SimStatus.HELD:
-                self._held_by_watchdog()
+                self._held_after_safe_stop()
             if self.node_cfg.lockstep and self.sim.at_rest:
                 self._stop_running()
         elif self._status == SimStatus.RUNNING and not self._in_motion():
@@ -397,6 +429,9 @@ class SimulatorNode(Node):
             self.get_logger().error(f"{exc}; holding the last state until a reset")
             self._held_at_workspace_edge(str(exc))
             return False
+        if state.safe_stop and not self._stop_seen:
+            self._stop_seen = True
+            self._on_protective_stop()
         if self._status != _RUNNING:  # an int: no message-class lookup per step
             self._maybe_running()
         self._publish(state, markers=state.step % self.node_cfg.marker_decimation == 0)
@@ -406,13 +441,21 @@ class SimulatorNode(Node):
 
     def _set_status(self, status: int, fault: int = SimStatus.FAULT_NONE, joint: str = "",
                     value: float = math.nan, limit: float = math.nan, text: str = "") -> None:
-        """Publish a change of the episode's status (never per step)."""
+        """Publish a change of the episode's status (never per step); a fault also on
+        FAULT_TOPIC."""
         self._status = status
         state = self.sim.state
         stamp = _stamp(self._t_offset + state.t)
-        self._pub_status.publish(SimStatus(
+        speed, effort, limiting = math.nan, math.nan, ""
+        if status in (SimStatus.AT_REST, SimStatus.HELD):
+            speed, effort, limiting = limit_figures(self.sim.stats)
+        msg = SimStatus(
             stamp=stamp, episode=state.episode, state=status, step=state.step, fault=fault,
-            joint=joint, value=value, limit=limit, text=text))
+            joint=joint, value=value, limit=limit, text=text, peak_joint_speed_ratio=speed,
+            peak_joint_effort_ratio=effort, limiting_joint=limiting)
+        self._pub_status.publish(msg)
+        if fault != SimStatus.FAULT_NONE:
+            self._pub_fault.publish(msg)
 
     def _maybe_running(self) -> None:
         """The episode moves (its first step, or again after AT_REST in free-run)."""
@@ -420,18 +463,35 @@ class SimulatorNode(Node):
             self._set_status(SimStatus.RUNNING)
 
     def _held_at_workspace_edge(self, text: str) -> None:
+        fault = self.sim.fault
+        if fault is not None and fault.kind == "protective_stop":
+            # A protective stop whose braking reached the edge: the stop is the cause.
+            self._set_status(SimStatus.HELD, SimStatus.FAULT_PROTECTIVE_STOP, fault.joint,
+                             fault.value, fault.limit, f"{fault.text}; then {text}")
+            return
         x = self.sim.state.pivot_position
-        try:
-            low, high = self.sim.travel_limits
-            limit = high if abs(x - high) <= abs(x - low) else low
-        except (AttributeError, RuntimeError, ValueError):
-            limit = math.nan
+        limit = fault.limit if fault is not None else math.nan
         self._set_status(SimStatus.HELD, SimStatus.FAULT_WORKSPACE, value=x, limit=limit,
                          text=text)
 
-    def _held_by_watchdog(self) -> None:
-        waited, timeout = self._watchdog
+    def _on_protective_stop(self) -> None:
+        """A joint passed its velocity limit (the simulator is braking): step on to rest."""
+        fault = self.sim.fault
+        if fault is None or fault.kind != "protective_stop":
+            return
+        self.get_logger().error(fault.text)
+        if self._run_timer is None:  # lockstep: brake in real time; commands are ignored
+            self._start_running(1.0)
+
+    def _held_after_safe_stop(self) -> None:
+        fault = self.sim.fault
         self.get_logger().info(f"safe stop complete at step {self.sim.state.step}")
+        if fault is not None and fault.kind == "protective_stop":
+            self._set_status(SimStatus.HELD, SimStatus.FAULT_PROTECTIVE_STOP, fault.joint,
+                             fault.value, fault.limit, fault.text.replace(
+                                 "arm braking", "arm braked to rest"))
+            return
+        waited, timeout = self._watchdog
         self._set_status(
             SimStatus.HELD, SimStatus.FAULT_WATCHDOG, value=waited, limit=timeout,
             text=f"no valid command for {waited:.2f} s (limit {timeout:g} s) while in motion: "
@@ -452,9 +512,10 @@ class SimulatorNode(Node):
         self._pub_state.publish(self._state_msg)
         joints = self._joint_msg
         joints.header.stamp = stamp
-        joints.position = list(state.joint_positions)
-        joints.velocity = list(state.joint_velocities)
-        joints.effort = list(state.joint_efforts)
+        true = self.sim.true_state if self._measured else state
+        joints.position = list(true.joint_positions)
+        joints.velocity = list(true.joint_velocities)
+        joints.effort = list(true.joint_efforts)
         self._pub_joints.publish(joints)
         if markers:
             self._publish_markers(state, stamp)

@@ -100,6 +100,10 @@ def as_dict(response: Regrasp.Response) -> dict[str, Any]:
         "outcome": Outcome(response.outcome.outcome).name,
         "reason": Reason(response.outcome.reason).name,
         "recorded": bool(response.recorded),
+        # The arm against its URDF limits over the episode (None when no episode ran).
+        "peak_joint_speed_ratio": finite(response.peak_joint_speed_ratio),
+        "peak_joint_effort_ratio": finite(response.peak_joint_effort_ratio),
+        "limiting_joint": response.limiting_joint or None,
     }
 
 
@@ -119,6 +123,10 @@ def describe(result: dict[str, Any]) -> str:
     show("pitch [deg]", "pitch_deg", ".1f")
     show("peak pivot accel [m/s^2]", "peak_pivot_acceleration", ".1f")
     show("E - E_d at catch [J]", "energy_error_final_J", ".5f")
+    show("peak joint speed / limit", "peak_joint_speed_ratio", ".3f")
+    show("peak joint effort / limit", "peak_joint_effort_ratio", ".3f")
+    if result.get("limiting_joint"):
+        lines.append(f"  {'limiting joint':<26}{result['limiting_joint']}")
     if result.get("bag"):
         recorded = "" if result.get("recorded") else " (incomplete)"
         lines.append(f"  {'bag':<26}{result['bag']}{recorded}")

@@ -15,7 +15,13 @@ request and, per regrasp, in this order:
    feedback (the phase) is this action's feedback, a cancel of this action cancels it;
 6. waits for the goal's result and for the episode's ``SimStatus`` AT_REST or HELD
    (``/swingup/sim/status``, latched, published on change);
-7. stops the bag (``episode_bags.stop``) and answers with the controller's record.
+7. stops the bag (``episode_bags.stop``) and answers with the controller's record and the
+   episode's figures against the arm's URDF limits (the status's peak joint speed and
+   effort ratios and the limiting joint).
+
+A fault of the simulator (HELD: a protective stop with the joint, its speed and the limit;
+the workspace edge; the watchdog) ends the regrasp with its reason (PROTECTIVE_STOP,
+WORKSPACE, CONTROLLER_LOST) and the simulator's words, whatever the controller reports.
 
 It subscribes to no per-step topic: the controller's action and the simulator's status say
 all it needs. A second request while one runs is refused at once (BUSY), never queued.
@@ -128,12 +134,17 @@ class Record:
     bag_path: str = ""
     recorded: bool = False
     message: str = ""
+    # The episode's arm against its URDF limits (the simulator's AT_REST/HELD status).
+    peak_joint_speed_ratio: float = math.nan
+    peak_joint_effort_ratio: float = math.nan
+    limiting_joint: str = ""
 
     def fill(self, msg: Any) -> Any:
         """Set ``msg``'s (a Regrasp response or action result) fields from this record."""
         for name in ("pitch_used", "final_phase", "theta_final", "theta_dot_final",
                      "catch_time", "energy_error_final", "peak_pivot_acceleration",
-                     "linear_slip_count", "bag_path", "recorded"):
+                     "linear_slip_count", "bag_path", "recorded", "peak_joint_speed_ratio",
+                     "peak_joint_effort_ratio", "limiting_joint"):
             setattr(msg, name, getattr(self, name))
         msg.success = self.verdict.outcome == Outcome.SUCCESS
         msg.message = self.message or self.verdict.text
@@ -440,7 +451,9 @@ class Supervisor(Node):
         try:
             reset = service_call.call(self.reset_client, ResetSim.Request(
                 theta_initial=regrasp.theta_initial, pitch=regrasp.pitch,
-                theta_goal=regrasp.theta_goal, pivot_x=regrasp.pivot_x),
+                theta_goal=regrasp.theta_goal, pivot_x=regrasp.pivot_x,
+                # The planned start height (LAW, issue 12); NaN = the simulator's default.
+                pivot_z=getattr(regrasp, "pivot_z", math.nan)),
                 f"the simulator reset ({RESET_SERVICE})", wait, wait, attempts=4)
         except CallError as exc:
             return refused(Reason.UNAVAILABLE, str(exc), pitch_used=regrasp.pitch)
@@ -455,6 +468,11 @@ class Supervisor(Node):
             record = self._execute(regrasp, episode, caller)
         finally:
             recorded, why = self._stop_bag(bag)
+        if episode.ended:
+            status = episode.status
+            record.peak_joint_speed_ratio = status.peak_joint_speed_ratio
+            record.peak_joint_effort_ratio = status.peak_joint_effort_ratio
+            record.limiting_joint = status.limiting_joint
         record.pitch_used = regrasp.pitch
         record.bag_path, record.recorded = (recorded or bag), bool(recorded)
         why = why or not_recorded
@@ -545,17 +563,14 @@ class Supervisor(Node):
                 break  # nobody is left to answer the cancel
             if (result.done() or own is not None) and math.isinf(deadline):
                 deadline = time.monotonic() + self.cfg.service_wait_wall_s
-        return _record(result.result().result if result.done() else None, own)
+        held = _fault_verdict(episode.fault) if episode.fault is not None else None
+        return _record(result.result().result if result.done() else None, own, held)
 
     def _why_stop(self, episode: Episode, caller: Caller,
                   alive: dict[str, Liveness]) -> Verdict | None:
         """The supervisor's reason to end the regrasp now, if any."""
-        fault = episode.fault
-        if fault is not None:
-            reason = FAULT_REASONS.get(fault.fault, Reason.OTHER)
-            who = "the controller stopped answering" if reason == Reason.CONTROLLER_LOST \
-                else "the simulator stopped"
-            return Verdict.failed(reason, f"{who}: {fault.text}")
+        if episode.fault is not None:
+            return _fault_verdict(episode.fault)
         if caller.cancelled():
             return Verdict.failed(Reason.CANCELED, "cancelled by the client")
         for node, reason in ((SIMULATOR, Reason.SIMULATOR_LOST),
@@ -566,15 +581,30 @@ class Supervisor(Node):
         return None
 
 
-def _record(result: ExecuteRegrasp.Result | None, own: Verdict | None) -> Record:
+def _fault_verdict(fault: SimStatus) -> Verdict:
+    """The regrasp's end when the simulator holds the arm: its reason, in its words."""
+    reason = FAULT_REASONS.get(fault.fault, Reason.OTHER)
+    who = "the controller stopped answering" if reason == Reason.CONTROLLER_LOST \
+        else "the simulator stopped"
+    return Verdict.failed(reason, f"{who}: {fault.text}")
+
+
+def _record(result: ExecuteRegrasp.Result | None, own: Verdict | None,
+            held: Verdict | None = None) -> Record:
     """The answer from the controller's result (its figures, its energy error: the
-    supervisor computes none) and the supervisor's own reason, which wins when it has one."""
+    supervisor computes none) and the supervisor's own reason, which wins when it has one
+    and the controller did not succeed. ``held``: the simulator's fault, when it held the
+    arm; it always wins (a regrasp that ended in a protective stop, at the workspace edge
+    or in the watchdog's safe stop is no success, whatever the controller saw)."""
+    own = held or own
     if result is None:
         return Record(own or Verdict.failed(Reason.CONTROLLER_LOST, "no result"),
                       final_phase="ABORTED")
     verdict = Verdict(Outcome(result.outcome.outcome), Reason(result.outcome.reason),
                       result.outcome.text)
-    if own is not None and verdict.outcome != Outcome.SUCCESS:
+    if held is not None:
+        verdict = held
+    elif own is not None and verdict.outcome != Outcome.SUCCESS:
         verdict = own if own.reason != Reason.CANCELED or verdict.reason != Reason.CANCELED \
             else verdict
     done = result.final_phase == GripperCommand.DONE
