@@ -26,6 +26,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import UInt64
 
+from swingup_bringup.nodes import param_args
 from swingup_interfaces.msg import ControllerPhase, GripperCommand, ObjectState, SimStatus
 from swingup_interfaces.srv import Regrasp
 from swingup_supervisor.regrasp_client import as_dict, build_request
@@ -273,8 +274,9 @@ def test_recorder_killed_mid_swing(client_node, graph, watch, tmp_path: Path) ->
 
 def test_protective_stop_ends_the_regrasp_with_its_reason(client_node, tmp_path: Path) -> None:
     """Issue 12: the simulator enforces the UR5's URDF limits (the default). The paper's
-    case 1 on the controller's unlimited law (``controller.arm_limits: none``; on a branch
-    without that parameter, today's law, the same) drives the elbow past its 3.15 rad/s
+    case 1 on the controller's unlimited law (the controller half of the node table's
+    ``ideal_arm`` profile, ``controller.arm_limits: none``: on a branch whose controller has
+    no such parameter, today's law, the same) drives the elbow past its 3.15 rad/s
     within the swing: the simulator clamps the bar, brakes the arm within its torque limits
     and holds it; the regrasp ends as PROTECTIVE_STOP with the joint, its speed and the
     limit in its words, /swingup/sim/fault says the same, and the episode bag has it."""
@@ -286,7 +288,7 @@ def test_protective_stop_ends_the_regrasp_with_its_reason(client_node, tmp_path:
     graph = Graph(log_dir=tmp_path / "logs", env=ros_env())
     try:
         graph.start("simulator")
-        graph.start("controller", params=["controller.arm_limits:=none"])
+        graph.start("controller", params=param_args("controller", ("ideal_arm",)))
         graph.start("bag_recorder", params=[f"bag_root:={bags}"])
         graph.start("supervisor", params=[f"bag_dir:={bags}"])
         result = regrasp(client_node, 80.0, -110.0, 130.0)
