@@ -219,9 +219,10 @@ def _stub_launch(monkeypatch: pytest.MonkeyPatch) -> None:
         monkeypatch.setitem(sys.modules, name, module)
 
 
-@pytest.mark.parametrize("friction", ["true", "false"])
+@pytest.mark.parametrize(("friction", "ideal_arm"), [("true", "false"), ("false", "false"),
+                                                     ("true", "true")])
 def test_the_launch_file_builds_the_table_with_stub_launch(
-        friction: str, monkeypatch: pytest.MonkeyPatch) -> None:
+        friction: str, ideal_arm: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """With stub launch modules (no launch wheels here): not ``ros2 launch`` itself."""
     _stub_launch(monkeypatch)
     path = ROOT / "src" / "swingup_bringup" / "launch" / "swingup.launch.py"
@@ -229,9 +230,10 @@ def test_the_launch_file_builds_the_table_with_stub_launch(
     launch_file = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(launch_file)
     description = launch_file.generate_launch_description()
-    argument, opaque = description.args[0]
-    assert argument.args[0] == "friction" and argument.kwargs["default_value"] == "true"
-    started = opaque.kwargs["function"]({"friction": friction})
+    *arguments, opaque = description.args[0]
+    defaults = {a.args[0]: a.kwargs["default_value"] for a in arguments}
+    assert defaults == {"friction": "true", "ideal_arm": "false"}
+    started = opaque.kwargs["function"]({"friction": friction, "ideal_arm": ideal_arm})
     assert [n.kwargs["name"] for n in started] == list(NODES)
     for node, (name, spec_) in zip(started, NODES.items(), strict=True):
         assert (node.kwargs["package"], node.kwargs["executable"]) == (spec_.package,
@@ -239,12 +241,15 @@ def test_the_launch_file_builds_the_table_with_stub_launch(
         files = [p for p in node.kwargs["parameters"] if isinstance(p, str)]
         assert files == [f"/opt/share/{table.CONFIG_OWNER[f]}/config/{f}" for f in spec_.files]
         extra = [p for p in node.kwargs["parameters"] if isinstance(p, dict)]
-        want = table.overrides(name, table.friction_profiles(friction))
+        want = table.overrides(name, (*table.friction_profiles(friction),
+                                      *table.arm_profiles(ideal_arm)))
         assert extra == ([want] if want else [])
     by_name = {n.kwargs["name"]: n.kwargs["parameters"] for n in started}
     if friction == "false":
         assert by_name["simulator"][-1] == {"sim.friction_enabled": False}
         assert by_name["controller"][-1] == {"controller.law": "paper"}
+    if ideal_arm == "true":
+        assert by_name["simulator"][-1] == {"sim.limits": "none"}
 
 
 def test_the_node_scripts_say_the_parameter_names_the_nodes_take() -> None:
@@ -487,7 +492,9 @@ def test_the_harness_retries_nothing_and_deselects_slow_by_default(tmp_path: Pat
 
 def test_the_readme_gives_the_measured_limit_ratios(monkeypatch):
     """Issue 15 item 6: the README's arm-limit figures of the paper's first case are the
-    ones the simulator measures (Simulator.stats), not stale ones (they said 1.7x / 3.5x)."""
+    ones the simulator measures (Simulator.stats), not stale ones (they said 1.7x / 3.5x).
+    They are what the paper's *ideal* arm needs, so the run is on ``limits: none`` (the
+    UR5's own limits, the default since issue 12, stop it at the elbow's speed limit)."""
     import math
     import re
 
@@ -498,7 +505,8 @@ def test_the_readme_gives_the_measured_limit_ratios(monkeypatch):
     stats = simulator.Simulator.stats.fget
     monkeypatch.setattr(simulator.Simulator, "stats",
                         property(lambda sim: seen.append(stats(sim)) or seen[-1]))
-    row = run_regrasp(math.radians(80), math.radians(-110), pitch=math.radians(130))
+    row = run_regrasp(math.radians(80), math.radians(-110), pitch=math.radians(130),
+                      sim_cfg=SimConfig(limits="none"))
     assert row["outcome"] == "success"
     effort = seen[-1].peak_torque[0] / seen[-1].effort_limit[0]  # shoulder
     speed = seen[-1].peak_velocity[1] / seen[-1].velocity_limit[1]  # elbow
