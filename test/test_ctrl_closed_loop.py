@@ -42,8 +42,10 @@ def _sim(friction: bool, start_end: int) -> Simulator:
     _, z = arm_model.default_pivot(geo, PSI)
     lo, hi = arm_model.travel_limits(geo, z, PSI, probe.cfg.singularity_margin)
     x = hi - 0.005 if start_end > 0 else lo + 0.005
+    # The paper's ideal arm (limits none): these are the paper's cases on the paper's law,
+    # which needs 3.1x the UR5 elbow's speed limit (the default limits urdf would stop it).
     return Simulator(BAR, SimConfig(friction_enabled=friction, auto_pivot=False, pivot_x=x,
-                                    pivot_z=z))
+                                    pivot_z=z, limits="none"))
 
 
 def _run(case, friction: bool, cfg: ControllerConfig, observer=None):
