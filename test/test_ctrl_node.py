@@ -234,7 +234,9 @@ def test_a_regrasp_over_the_action_reports_algorithm_1s_own_figures(nodes, peer)
     from swingup_sim.simulator import SimConfig, Simulator
     from swingup_studies.headless import plan_regrasp
 
-    bar, sim_cfg, cfg = BarParams(), SimConfig(), _shipped_config()
+    # The ideal arm (limits none): this is about the node reproducing the library bit for
+    # bit, on a run that needs 3.1x the elbow's speed limit on today's law.
+    bar, sim_cfg, cfg = BarParams(), SimConfig(limits="none"), _shipped_config()
     theta_o = math.radians(80.0)
     plan = plan_regrasp(theta_o, PAPER["theta_goal"], PAPER["pitch"], bar, cfg, sim_cfg)
     sim = Simulator(bar, sim_cfg, first_episode=40)
