@@ -1,4 +1,7 @@
-"""Friction off (the paper's eq. 15 assumption) over the ROS graph: the paper's timing."""
+"""Friction off (the paper's eq. 15 assumption) over the ROS graph: the paper's timing.
+
+On the paper's ideal arm too (the ideal_arm profile): its 0.33 s catch needs 3.1x the UR5
+elbow's speed limit, which the simulator enforces by default (issue 12)."""
 
 from __future__ import annotations
 
@@ -10,7 +13,8 @@ pytestmark = pytest.mark.ros
 
 @pytest.fixture(scope="module")
 def frictionless_graph(tmp_path_factory):
-    graph = start_graph(tmp_path_factory.mktemp("graph_frictionless"), friction=False)
+    graph = start_graph(tmp_path_factory.mktemp("graph_frictionless"), friction=False,
+                        ideal_arm=True)
     yield graph
     graph.stop()
 
