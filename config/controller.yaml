@@ -17,6 +17,12 @@
       energy_bias: 0.01             # 1, compensated law aims at E_d + this x 2 m g l
       bleed_window_rad: 0.3490658503988659  # rad (20 deg), angle before the goal where the jaws bleed the bias
       accel_limit: 40.0             # m/s^2, limit on the commanded pivot acceleration
+      # The arm's limits (beyond the paper): urdf = the UR5's joint velocity/effort limits
+      # bound every command (speed within the posture's maximum, room to stop, torque);
+      # none = the paper's ideal arm (today's law exactly)
+      arm_limits: urdf              # urdf | none
+      speed_margin: 0.9             # 1, fraction of each joint's velocityLimit the law may use
+      effort_margin: 0.9            # 1, fraction of each joint's effortLimit the law may use
       # Goal ellipse, eq. (22): (phi - phi_d)^2 + (w phi_dot)^2 <= epsilon^2
       tolerance: 0.005              # rad, epsilon
       velocity_weight_s: 0.02       # s, w

@@ -25,6 +25,17 @@ the bar is never left loose. The goal is relative to the gripper: the ellipse us
 theta - theta_d (= phi - phi_d at constant pitch) and E_d uses the measured pitch. The
 default law is not the bare eq. (18) but the friction-aware one of ``energy_law``
 (``law='paper'`` gives the bare law, with the eq. 11 grip as printed).
+
+The arm's limits (``arm_limits: urdf``, beyond the paper, whose Section III-A assumes any
+pivot acceleration is realised): when the goal says where the pivot starts and on which
+line it moves (``pivot_x``, ``pivot_z``, ``gripper_length``, ``travel_min/max``), every
+phase's acceleration is projected by :class:`~swingup_controller.limits.ArmLimiter` onto
+what the UR5 can do at its posture: pivot speed within the joints' velocity limits and
+always able to stop inside the travel window, torques within the effort limits. The swing's
+grip force (eq. 11) is computed for the projected acceleration. The law (eq. 18 and its
+friction compensation) is unchanged; only its output is bounded, so when one pass cannot
+bring E to E_d the energy comes over several half-swings. A goal without the arm's line,
+or ``arm_limits: none``, runs the ideal-arm law exactly as before.
 """
 
 from __future__ import annotations
@@ -38,9 +49,10 @@ from swingup_controller import energy_law, grip
 from swingup_controller.config import ControllerConfig
 from swingup_controller.goal import distance_ahead, in_ellipse
 from swingup_controller.impact import impact_acceleration
+from swingup_controller.limits import ArmLimiter, envelope
 from swingup_controller.outcome import Reason
 from swingup_core.bar import BarParams, energy, goal_energy, sign, wrap
-from swingup_core.friction import Contact
+from swingup_core.friction import Contact, kinetic_torque
 from swingup_core.plant import PlantState
 
 #: Largest |measured pitch - goal pitch| accepted at the start, rad.
@@ -73,6 +85,18 @@ class RegraspGoal:
     impact: float | None = None
     tolerance: float | None = None
     timeout: float | None = None
+    # The arm's line (NaN: unknown, the ideal-arm law): start x and height of the pivot, m,
+    # the gripper's length, m, and the absolute x window within the singularity margin, m.
+    pivot_x: float = math.nan
+    pivot_z: float = math.nan
+    gripper_length: float = math.nan
+    travel_min: float = math.nan
+    travel_max: float = math.nan
+
+    @property
+    def has_arm(self) -> bool:
+        return all(math.isfinite(v) for v in (self.pivot_x, self.pivot_z, self.gripper_length,
+                                              self.travel_min, self.travel_max))
 
 
 @dataclass(frozen=True)
@@ -98,6 +122,10 @@ class Record:
     theta_dot_final: float = math.nan  # rad/s, when DONE
     steps: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
+    # arm_limits urdf: the peak predicted |qdot| / velocityLimit and |tau| / effortLimit per
+    # joint of the commands sent (empty without the limiter)
+    predicted_speed_ratio: tuple[float, ...] = ()
+    predicted_effort_ratio: tuple[float, ...] = ()
 
 
 def _default(value: float | None, fallback: float) -> float:
@@ -123,9 +151,11 @@ class RegraspController:
         self._reset_episode_state()
         self._last_key: tuple[int, int] | None = None
         self._last_cmd = Command(0.0, 0.0, Phase.IDLE)
+        self.limiter: ArmLimiter | None = None
 
     def _reset_episode_state(self) -> None:
         self._started = False
+        self._start_step = -1
         self._t_start = math.nan
         self._t_catch = math.nan
         self._last_step = -1
@@ -166,7 +196,12 @@ class RegraspController:
                             ("timeout", timeout)):
             if not math.isfinite(value) or value <= 0.0:
                 return False, f"{name} must be a finite number > 0, got {value!r}"
+        try:
+            limiter = self._make_limiter(goal)
+        except ValueError as exc:
+            return False, f"the arm's line does not fit: {exc}"
         self._goal = goal
+        self.limiter = limiter
         self._gain, self._impact, self._tolerance, self._timeout = gain, impact, tolerance, timeout
         self._reset_episode_state()
         self.record = Record(phase=Phase.IMPACT)
@@ -174,6 +209,29 @@ class RegraspController:
         self._last_key = None  # the state we answered IDLE to gets a fresh answer now
         return True, (f"armed for episode {goal.episode}: theta_goal {goal.theta_goal:.4f} rad, "
                       f"pitch {goal.pitch:.4f} rad")
+
+    def _make_limiter(self, goal: RegraspGoal) -> ArmLimiter | None:
+        """The arm's limits for this goal (None: ideal arm, see the module doc)."""
+        cfg = self.cfg
+        if cfg.arm_limits != "urdf" or not goal.has_arm:
+            return None
+        if not goal.travel_min < goal.pivot_x < goal.travel_max:
+            raise ValueError(f"pivot_x {goal.pivot_x:.3f} m is outside the travel "
+                             f"{goal.travel_min:.3f}..{goal.travel_max:.3f} m")
+        env = envelope(float(goal.gripper_length), self.bar.gravity, float(goal.pitch),
+                       float(goal.pivot_z), float(goal.travel_min), float(goal.travel_max))
+        return ArmLimiter(self.bar, env, wrap(goal.theta_goal + goal.pitch), cfg.speed_margin,
+                          cfg.effort_margin, cfg.brake_decel, cfg.clamp_margin,
+                          cfg.max_normal_force, cfg.control_period_s, goal.pivot_x)
+
+    def _limited(self, state: PlantState, a: float, force: float) -> float:
+        """``a`` within the arm's limits (identity without a limiter)."""
+        lim = self.limiter
+        if lim is None or not self._started:
+            return a
+        friction = (None if state.contact != Contact.SLIP
+                    else kinetic_torque(self.bar.nu, force, state.phi_dot))
+        return lim.limit(a, state.pivot_velocity, state.phi, state.phi_dot, friction)
 
     def cancel(self, reason: str = "cancelled") -> bool:
         """Abort a regrasp under way (the bar is then clamped and the arm braked)."""
@@ -196,6 +254,10 @@ class RegraspController:
     def _step(self, state: PlantState) -> Command:
         if self.active:
             self._supervise(state)
+        lim, goal = self.limiter, self._goal
+        if (lim is not None and self._started and goal is not None
+                and state.episode == goal.episode and state.step > self._start_step):
+            lim.observe(state.pivot_velocity)  # the pivot's x, from its velocity
         elif self._goal is not None and state.episode != self._goal.episode:
             self.phase = Phase.IDLE  # a new episode (reset) ends the last one's DONE/ABORTED
         if self.phase == Phase.IMPACT:
@@ -236,6 +298,7 @@ class RegraspController:
         goal = self._goal
         assert goal is not None
         self._started = True
+        self._start_step = int(state.step)
         self._t_start = float(state.t)
         self._last_step, self._last_t = int(state.step), float(state.t)
         if abs(wrap(state.psi - goal.pitch)) > PITCH_TOLERANCE:
@@ -275,7 +338,8 @@ class RegraspController:
         if state.t - self._t_start >= self.cfg.impact_duration_s - 0.5 * self.cfg.control_period_s:
             self.phase = Phase.SWING
             return self._swing_step(state)
-        return self._swing_command(state, self._impact_accel, Phase.IMPACT)
+        a = self._limited(state, self._impact_accel, self._grip)
+        return self._swing_command(state, a, Phase.IMPACT)
 
     def _swing_step(self, state: PlantState) -> Command:
         """Lines 6-10: the energy law until the state enters the goal ellipse."""
@@ -290,7 +354,7 @@ class RegraspController:
             a = energy_law.swing_acceleration(
                 self.bar, self._gain, state.phi, state.phi_dot, e_goal, 0.0, False, 1.0,
                 self.cfg.accel_limit)
-            return self._swing_command(state, a, Phase.SWING)
+            return self._swing_command(state, self._limited(state, a, self._grip), Phase.SWING)
         return self._compensated_step(state, phi_d, e_goal)
 
     def _compensated_step(self, state: PlantState, phi_d: float, e_goal: float) -> Command:
@@ -307,6 +371,7 @@ class RegraspController:
             a = energy_law.swing_acceleration(
                 self.bar, self._gain, state.phi, state.phi_dot, target,
                 max(0.0, grip_force - bleed), True, cfg.compensation_cos_min, cfg.accel_limit)
+            a = self._limited(state, a, max(grip_force, bleed))
             grip_force = self._grip = self._swing_force(state, a, bleed, iterations=1)
         self._force = max(grip_force, bleed)
         return self._command(a, self._force, Phase.SWING)
@@ -358,7 +423,8 @@ class RegraspController:
         if self._stuck(state):
             self.phase = Phase.BRAKE
             return self._brake_step(state)
-        return self._command(0.0, self._clamp_force, Phase.CATCH)
+        a = self._limited(state, 0.0, self._clamp_force)
+        return self._command(a, self._clamp_force, Phase.CATCH)
 
     def _brake_step(self, state: PlantState) -> Command:
         """Line 12: stop the arm within the deceleration limit while clamped."""
@@ -373,6 +439,7 @@ class RegraspController:
             self.record.theta_dot_final = float(state.theta_dot)
             return self._hold(state, Phase.DONE)
         a = grip.brake_acceleration(state.pivot_velocity, self._decel, self.cfg.control_period_s)
+        a = self._limited(state, a, self._clamp_force)
         return self._command(a, self._clamp_force, Phase.BRAKE)
 
     def _hold(self, state: PlantState, phase: Phase) -> Command:
@@ -382,9 +449,15 @@ class RegraspController:
         # still braked, well within the clamp's margin.
         self._plan_brake(state.phi, 0.0 if abs(v) <= self.cfg.rest_velocity else v)
         a = grip.brake_acceleration(v, self._decel, self.cfg.control_period_s)
+        if phase != Phase.IDLE and self._goal is not None and state.episode == self._goal.episode:
+            a = self._limited(state, a, self._clamp_force)
         return Command(a, self._clamp_force, phase)
 
     def _command(self, a: float, force: float, phase: Phase) -> Command:
+        lim = self.limiter
+        if lim is not None:
+            self.record.predicted_speed_ratio = tuple(lim.peak_speed)
+            self.record.predicted_effort_ratio = tuple(lim.peak_effort)
         self.record.steps += 1
         peak = self.record.peak_pivot_acceleration
         self.record.peak_pivot_acceleration = max(peak, abs(a))

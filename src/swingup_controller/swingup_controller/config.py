@@ -28,6 +28,8 @@ PREFIX = "controller."
 LAWS = ("compensated", "paper")
 #: ``slip_model`` values, as ``swingup_core.bar.pivot_reaction(physical=...)``.
 SLIP_MODELS = ("physical", "paper")
+#: ``arm_limits`` values: the UR5's URDF joint limits respected, or the paper's ideal arm.
+ARM_LIMITS = ("urdf", "none")
 #: ``estimator`` values: the measured state as is, or the EKF of ``estimator``.
 ESTIMATORS = ("none", "ekf")
 
@@ -56,6 +58,13 @@ class ControllerConfig:
                           "'physical' (m (a_COM - g)) or 'paper' (m a_COM)")
     grip_margin: float = doc("factor on the eq. (11) grip force during the swing, 1")
     accel_limit: float = doc("limit on |pivot acceleration| commanded, m/s^2")
+    arm_limits: str = doc(
+        "arm limits respected by the law and the planner: 'urdf' (the UR5's joint velocity "
+        "and effort limits, see limits) or 'none' (the paper's ideal arm)")
+    speed_margin: float = doc(
+        "arm_limits urdf: fraction of the joint velocity limits the pivot speed may use, 1")
+    effort_margin: float = doc(
+        "arm_limits urdf: fraction of the joint effort limits the commands may use, 1")
     brake_decel: float = doc("largest pivot deceleration of the brake (line 12), m/s^2")
     clamp_margin: float = doc("factor on |tau_t|/gamma of the clamp force (line 11), 1")
     max_normal_force: float = doc(
@@ -116,6 +125,10 @@ class ControllerConfig:
             raise ValueError(
                 f"slip_model must be one of {', '.join(SLIP_MODELS)}, got {self.slip_model!r}"
             )
+        if self.arm_limits not in ARM_LIMITS:
+            raise ValueError(
+                f"arm_limits must be one of {', '.join(ARM_LIMITS)}, got {self.arm_limits!r}"
+            )
         if self.estimator not in ESTIMATORS:
             raise ValueError(
                 f"estimator must be one of {', '.join(ESTIMATORS)}, got {self.estimator!r}"
@@ -133,6 +146,10 @@ class ControllerConfig:
             raise ValueError(f"lost_state_periods must be >= 1, got {self.lost_state_periods}")
         if self.min_energy_gap >= 1.0:
             raise ValueError(f"min_energy_gap must be < 1, got {self.min_energy_gap}")
+        for name in ("speed_margin", "effort_margin"):
+            value = getattr(self, name)
+            if not (0.0 < value <= 1.0):
+                raise ValueError(f"{name} must be in (0, 1], got {value}")
         if self.pitch_rollouts < 1:
             raise ValueError(f"pitch_rollouts must be >= 1, got {self.pitch_rollouts}")
 
@@ -153,4 +170,5 @@ def load(paths: list[str | Path], node_name: str = "controller") -> ControllerCo
     return build(ControllerConfig, values, PREFIX, strict=True)
 
 
-__all__ = ["ESTIMATORS", "LAWS", "SLIP_MODELS", "ConfigError", "ControllerConfig", "load"]
+__all__ = ["ARM_LIMITS", "ESTIMATORS", "LAWS", "SLIP_MODELS", "ConfigError", "ControllerConfig",
+           "load"]
