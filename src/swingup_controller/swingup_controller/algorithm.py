@@ -51,7 +51,14 @@ from swingup_controller.goal import distance_ahead, in_ellipse
 from swingup_controller.impact import impact_acceleration
 from swingup_controller.limits import ArmLimiter, envelope
 from swingup_controller.outcome import Reason
-from swingup_core.bar import BarParams, energy, goal_energy, sign, wrap
+from swingup_core.bar import (
+    BarParams,
+    angular_acceleration,
+    energy,
+    goal_energy,
+    sign,
+    wrap,
+)
 from swingup_core.friction import Contact, kinetic_torque
 from swingup_core.plant import PlantState
 
@@ -371,16 +378,33 @@ class RegraspController:
             a = energy_law.swing_acceleration(
                 self.bar, self._gain, state.phi, state.phi_dot, target,
                 max(0.0, grip_force - bleed), True, cfg.compensation_cos_min, cfg.accel_limit)
-            a = self._limited(state, a, max(grip_force, bleed))
             grip_force = self._grip = self._swing_force(state, a, bleed, iterations=1)
+        if self.limiter is not None:  # the arm's limits, then eq. (11) for what is sent
+            limited = self._limited(state, a, max(grip_force, bleed))
+            if limited != a:
+                a = limited
+                grip_force = self._grip = self._swing_force(state, a, bleed, iterations=1)
         self._force = max(grip_force, bleed)
         return self._command(a, self._force, Phase.SWING)
 
     def _swing_force(self, state: PlantState, a: float, floor: float = 0.0,
                      iterations: int = 2) -> float:
-        return grip.swing_force(self.bar, state.phi, state.phi_dot, a, self.cfg.physical_slip,
-                                self.cfg.grip_margin, self._grip, self.cfg.max_normal_force,
-                                floor, iterations)
+        cfg = self.cfg
+        force = grip.swing_force(self.bar, state.phi, state.phi_dot, a, cfg.physical_slip,
+                                 cfg.grip_margin, self._grip, cfg.max_normal_force, floor,
+                                 iterations)
+        if self.limiter is None:
+            return force
+        # With the arm's limits the command often rides a speed cap where the grip reaction
+        # m (a_COM - g) is small and changes fast within the period: eq. (11) is also
+        # evaluated at the state predicted for the period's end, and the larger force held.
+        dt = cfg.control_period_s
+        tau = kinetic_torque(self.bar.nu, max(force, floor), state.phi_dot)
+        phi_ddot = angular_acceleration(self.bar, state.phi, a, tau)
+        end = grip.swing_force(self.bar, state.phi + state.phi_dot * dt,
+                               state.phi_dot + phi_ddot * dt, a, cfg.physical_slip,
+                               cfg.grip_margin, force, cfg.max_normal_force, floor, 1)
+        return max(force, end)
 
     def _swing_command(self, state: PlantState, a: float, phase: Phase) -> Command:
         self._grip = self._force = self._swing_force(state, a)

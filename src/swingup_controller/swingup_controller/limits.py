@@ -115,7 +115,7 @@ class ArmLimiter:
                  effort_margin: float, brake_decel: float, clamp_margin: float,
                  max_force: float, period: float, x0: float) -> None:
         self.bar, self.env, self.period = bar, env, period
-        self.effort_margin = effort_margin
+        self.effort_margin, self.speed_margin = effort_margin, speed_margin
         self._up, self._down, self.stop_decel = _stop_curves(
             env, bar, phi_goal, speed_margin, effort_margin, brake_decel, clamp_margin,
             max_force)
@@ -153,10 +153,16 @@ class ArmLimiter:
         """
         x, dt = self.x, self.period
         xn = x + v * dt
-        hi_v = (self._cap(self._up, xn) - v) / dt
-        lo_v = (-self._cap(self._down, xn) - v) / dt
         env = self.env
         row = env.row(x)
+        vl = self._vl
+        # v_max from the interpolated s itself: the interpolated v_max overestimates it
+        # between grid points where s changes fast (1/|s| is convex).
+        here = self.speed_margin * min(vl[0] / max(abs(row[0]), 1e-9),
+                                       vl[1] / max(abs(row[1]), 1e-9),
+                                       vl[2] / max(abs(row[2]), 1e-9))
+        hi_v = (min(self._cap(self._up, xn), here) - v) / dt
+        lo_v = (-min(self._cap(self._down, xn), here) - v) / dt
         alpha, beta = env.torque_affine(row, v, self.bar, phi, phi_dot, friction)
         lo_t, hi_t, j_lo, j_hi = env.accel_interval(alpha, beta, self.effort_margin)
         lo, hi = max(lo_v, lo_t), min(hi_v, hi_t)
@@ -172,7 +178,7 @@ class ArmLimiter:
                 self.speed_bound_steps += 1
         # Predicted joint speeds (at the next step's velocity) and torques of the command.
         vn = v + out * dt
-        ps, pe, vl, el = self.peak_speed, self.peak_effort, self._vl, self._el
+        ps, pe, el = self.peak_speed, self.peak_effort, self._el
         for i in range(3):
             r = abs(row[i] * vn) / vl[i]
             if r > ps[i]:

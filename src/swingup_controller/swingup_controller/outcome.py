@@ -35,6 +35,7 @@ class Reason(IntEnum):
     ROLLOUT_FAILS = 11
     PITCH_REFUSED = 12
     UNAVAILABLE = 13
+    ARM_LIMIT = 14
     NO_CATCH = 20
     NOT_SETTLED = 21
     LINEAR_SLIP = 22

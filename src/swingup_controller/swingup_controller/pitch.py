@@ -47,6 +47,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.impact import impact_acceleration
@@ -289,3 +291,211 @@ def _no_candidate_reason(theta_o: float, theta_d: float, bar: BarParams,
     summary = "; ".join(f"{n} x {k}" for k, n in sorted(counts.items(), key=lambda kv: -kv[1]))
     return (f"no pitch on the {math.degrees(cfg.pitch_step_rad):.1f} deg grid passes: "
             f"{summary}", Reason.NO_PITCH)
+
+
+# ---- the arm's limits (controller.arm_limits: urdf), beyond the paper -------------------
+#
+# With the arm known (``limits.ArmSpec``) the planner rolls out the *limited* law at the real
+# absolute pivot positions: the same envelope and limiter as the controller, so the rollout
+# predicts the joint speeds and torques along the regrasp. A candidate (pitch, start x)
+# passes when the rollout reaches DONE inside the travel window with every predicted peak at
+# or below ``speed_margin`` / ``effort_margin`` (90 %) of the limits. The start x candidates
+# are ordered by headroom: first the point of the window whose slowest v_max within +-0.15 m is
+# largest (far from both singular boundaries), then 0.1 m steps either side; the
+# first candidate that passes is taken (each rollout costs 0.1-0.4 s here, and planning must
+# stay well under 1 s), pitches in the maximin order above.
+
+#: Half-width of the neighbourhood over which a start's speed headroom is judged, m.
+HEADROOM_SPAN = 0.15
+#: Start x candidates: offsets from the point of most speed headroom, m.
+PLACEMENT_OFFSETS = (0.0, 0.1, -0.1, 0.2)
+#: Kept free between a start candidate and either end of the window, m.
+START_CLEARANCE = 0.08
+#: Round-off allowed above the margins in a predicted peak ratio.
+RATIO_TOLERANCE = 0.005
+#: Limited candidates tried at most (pitch x start) per plan.
+LIMITED_ROLLOUTS = 6
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a limited regrasp runs: pitch, start and height of the pivot, its window."""
+
+    psi: float
+    pivot_x: float
+    pivot_z: float
+    window: tuple[float, float]
+    result: RolloutResult
+    text: str
+
+
+class PlacementChoice(NamedTuple):
+    placement: Placement | None
+    text: str
+    reason: Reason
+
+
+def _line(spec, psi: float) -> tuple[float, tuple[float, float]]:
+    z = spec.default_height(psi)
+    return z, spec.window(psi, z)
+
+
+def _env(spec, psi: float, z: float, window: tuple[float, float]):
+    from swingup_controller.limits import envelope
+    return envelope(float(spec.gripper_length), float(spec.gravity), float(psi), float(z),
+                    float(window[0]), float(window[1]))
+
+
+def start_candidates(spec, psi: float) -> list[float]:
+    """Start x candidates at pitch ``psi``, most headroom first (see above)."""
+    z, (lo, hi) = _line(spec, psi)
+    env = _env(spec, psi, z, (lo, hi))
+    a, b = lo + START_CLEARANCE, hi - START_CLEARANCE
+    # Headroom: the slowest v_max within +-HEADROOM_SPAN of the start, largest first.
+    k = max(1, round(HEADROOM_SPAN / (env.x[1] - env.x[0])))
+    vm = env.v_max
+    worst = np.array([vm[max(0, i - k):i + k + 1].min() for i in range(len(vm))])
+    best = float(env.x[int(np.argmax(worst))])
+    out: list[float] = []
+    for off in PLACEMENT_OFFSETS:
+        x = min(max(best + off, a), b)
+        if all(abs(x - y) > 0.03 for y in out):
+            out.append(x)
+    return out
+
+
+def limited_rollout(theta_o: float, theta_d: float, psi: float, bar: BarParams,
+                    cfg: ControllerConfig, spec, pivot_x: float, friction: bool = True,
+                    observer=None) -> RolloutResult:
+    """Algorithm 1 with the arm's limits (``cfg.arm_limits``) from an absolute start x."""
+    z, window = _line(spec, psi)
+    plant = ModelPlant(bar, friction=friction, period=cfg.control_period_s)
+    plant.reset(theta_o, psi, theta_d, pivot_x)
+    goal = RegraspGoal(plant.state.episode, theta_d, psi, pivot_x=pivot_x, pivot_z=z,
+                       gripper_length=spec.gripper_length, travel_min=window[0],
+                       travel_max=window[1])
+    controller = RegraspController(bar, cfg)
+    reach = (window[0] - pivot_x, window[1] - pivot_x)
+    return run(controller, plant, goal, cfg.timeout_s + cfg.settle_timeout_s,
+               observer=observer, reach=reach)
+
+
+def _limited_verdict(result: RolloutResult, window: tuple[float, float], x0: float,
+                     cfg: ControllerConfig) -> tuple[Reason, str]:
+    lo, hi = x0 + result.pivot_excursion[0], x0 + result.pivot_excursion[1]
+    if lo < window[0] or hi > window[1]:
+        return Reason.TRAVEL, (f"pivot x {lo:.3f}..{hi:.3f} m leaves the window "
+                               f"{window[0]:.3f}..{window[1]:.3f} m")
+    if result.phase != Phase.DONE:
+        return Reason.ROLLOUT_FAILS, f"the limited model rollout does not finish: {result.text}"
+    for ratios, limit, kind in ((result.predicted_speed_ratio, cfg.speed_margin, "speed"),
+                                (result.predicted_effort_ratio, cfg.effort_margin, "effort")):
+        if ratios and max(ratios) > limit + RATIO_TOLERANCE:
+            from swingup_core.arm_limits import describe
+            j = max(range(len(ratios)), key=lambda i: ratios[i])
+            return Reason.ARM_LIMIT, f"needs {describe(ratios[j], j, kind)}"
+    return Reason.NONE, ""
+
+
+def _needs(theta_o: float, theta_d: float, psi: float, bar: BarParams, cfg: ControllerConfig,
+           spec, x0: float, friction: bool) -> tuple[float, int, str]:
+    """What the ideal-arm law needs of the arm from x0: (ratio, joint, kind) of its peak."""
+    from dataclasses import replace
+
+    from swingup_core.arm_limits import LimitTracker
+    from swingup_core.friction import Contact, kinetic_torque
+    z, window = _line(spec, psi)
+    env = _env(spec, psi, z, window)
+    tracker = LimitTracker(env)
+
+    def watch(state, cmd) -> None:
+        fr = (None if state.contact != Contact.SLIP
+              else kinetic_torque(bar.nu, cmd.normal_force, state.phi_dot))
+        x, v, a = state.pivot_position, state.pivot_velocity, cmd.pivot_acceleration
+        tracker.add(x, v, env.torques(x, v, a, bar, state.phi, state.phi_dot, fr))
+
+    ideal = replace(cfg, arm_limits="none")
+    plant = ModelPlant(bar, friction=friction, period=cfg.control_period_s)
+    plant.reset(theta_o, psi, theta_d, x0)
+    goal = RegraspGoal(plant.state.episode, theta_d, psi)
+    run(RegraspController(bar, ideal), plant, goal, cfg.timeout_s + cfg.settle_timeout_s,
+        observer=watch, reach=(window[0] - x0, window[1] - x0))
+    speed = tracker.speed[:]
+    torque = tracker.torque[:]
+    i_s = max(range(3), key=lambda i: speed[i])
+    i_t = max(range(3), key=lambda i: torque[i])
+    return (speed[i_s], i_s, "speed") if speed[i_s] >= torque[i_t] else (torque[i_t], i_t,
+                                                                          "effort")
+
+
+def select_placement(theta_o: float, theta_d: float, pitch: float, bar: BarParams,
+                     cfg: ControllerConfig, spec, friction: bool = True) -> PlacementChoice:
+    """(pitch, start) for the limited arm (see above); ``pitch`` NaN = chosen here."""
+    if math.isnan(pitch):
+        ranked = [psi for _, psi in _ranked(theta_o, theta_d, bar, cfg)]
+        if not ranked:
+            return PlacementChoice(None, *_no_candidate_reason(theta_o, theta_d, bar, cfg))
+    else:
+        verdict = assess(theta_o, theta_d, pitch, bar, cfg)
+        if not verdict.ok:
+            return PlacementChoice(None, verdict.text, verdict.reason)
+        ranked = [pitch]
+    failures: list[tuple[Reason, float, float, str]] = []
+    tried = 0
+    for psi in ranked:
+        try:
+            z, window = _line(spec, psi)
+        except ValueError as exc:
+            failures.append((Reason.TRAVEL, psi, math.nan, str(exc)))
+            continue
+        for x0 in start_candidates(spec, psi):
+            if tried >= LIMITED_ROLLOUTS:
+                break
+            tried += 1
+            result = limited_rollout(theta_o, theta_d, psi, bar, cfg, spec, x0, friction)
+            reason, why = _limited_verdict(result, window, x0, cfg)
+            if reason == Reason.NONE:
+                sp = max(result.predicted_speed_ratio, default=math.nan)
+                ef = max(result.predicted_effort_ratio, default=math.nan)
+                lo, hi = (x0 + e for e in result.pivot_excursion)
+                text = (f"psi {math.degrees(psi):.1f} deg, pivot start x {x0:.3f} m (window "
+                        f"{window[0]:.3f}..{window[1]:.3f} m): limited model catches at "
+                        f"{result.catch_time:.3f} s, pivot x {lo:.3f}..{hi:.3f} m, peak "
+                        f"joint speed {sp:.2f} and effort {ef:.2f} of the limits")
+                return PlacementChoice(Placement(psi, x0, z, window, result, text), text,
+                                       Reason.NONE)
+            failures.append((reason, psi, x0, why))
+        if tried >= LIMITED_ROLLOUTS:
+            break
+    return PlacementChoice(None, *_limited_refusal(theta_o, theta_d, bar, cfg, spec, failures,
+                                                   friction))
+
+
+def _limited_refusal(theta_o, theta_d, bar, cfg, spec, failures, friction) -> tuple[str, Reason]:
+    """Why no candidate fits: the arm limit the ideal-arm law needs, named by joint."""
+    from swingup_core.arm_limits import describe
+    shown = "; ".join(f"psi {math.degrees(p):.1f} deg, x0 {x:.3f} m: {w}"
+                      for _, p, x, w in failures[:3])
+    needs = []
+    seen: set[float] = set()
+    for _, psi, x0, _ in failures:
+        if psi in seen or not math.isfinite(x0):
+            continue
+        seen.add(psi)
+        needs.append(_needs(theta_o, theta_d, psi, bar, cfg, spec, x0, friction))
+        if len(seen) >= 2:
+            break
+    over = [n for n in needs if n[0] > 1.0]
+    arm_limited = any(r in (Reason.ARM_LIMIT, Reason.ROLLOUT_FAILS) for r, *_ in failures)
+    if over and len(over) == len(needs) and arm_limited:
+        ratio, joint, kind = min(over, key=lambda n: n[0])
+        where = "at every pitch tried" if len(needs) > 1 else "at this pitch"
+        return (f"the arm's limits do not allow it: the law needs at least "
+                f"{describe(ratio, joint, kind)} {where}, and the speed- and torque-limited "
+                f"law does not finish ({len(failures)} placements tried: {shown})",
+                Reason.ARM_LIMIT)
+    if any(r == Reason.ARM_LIMIT for r, *_ in failures):
+        return f"the arm's limits do not allow it: {shown}", Reason.ARM_LIMIT
+    reason = Reason.TRAVEL if all(r == Reason.TRAVEL for r, *_ in failures) else (
+        Reason.ROLLOUT_FAILS)
+    return f"no placement fits the limited arm ({len(failures)} tried): {shown}", reason

@@ -15,8 +15,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from swingup_controller.config import ControllerConfig
+from swingup_controller.limits import ArmSpec
 from swingup_controller.outcome import Reason
-from swingup_controller.pitch import assess, check_pitch, rollout, select_pitch
+from swingup_controller.pitch import (
+    assess,
+    check_pitch,
+    rollout,
+    select_pitch,
+    select_placement,
+)
 from swingup_core.bar import BarParams, wrap_angle
 
 #: psi -> (x_min, x_max): the horizontal pivot range the arm allows at that pitch, m.
@@ -54,6 +61,18 @@ class RegraspPlan:
     tolerance: float
     timeout: float
     pivot_x: float = math.nan  # m, where the pivot starts (NaN: the simulator's default)
+    pivot_z: float = math.nan  # m, the pivot's height (NaN: the simulator's default)
+    # The arm's line the controller needs for its limits (NaN: not planned with the arm):
+    pivot_height: float = math.nan  # m, the height the pivot runs at (pivot_z resolved)
+    gripper_length: float = math.nan  # m
+    travel_min: float = math.nan  # m, absolute x window within the singularity margin
+    travel_max: float = math.nan  # m
+
+    def goal_fields(self) -> dict[str, float]:
+        """The ExecuteRegrasp goal's / RegraspGoal's arm fields."""
+        return {"pivot_x": self.pivot_x, "pivot_z": self.pivot_height,
+                "gripper_length": self.gripper_length, "travel_min": self.travel_min,
+                "travel_max": self.travel_max}
 
 
 def _deg(value: float) -> str:
@@ -92,6 +111,7 @@ def plan(
     cfg: ControllerConfig,
     travel: Travel | None = None,
     friction: bool = True,
+    arm: ArmSpec | None = None,
 ) -> RegraspPlan:
     """Check a request and fill in the defaults; raises :class:`RequestError` with the reason.
 
@@ -100,6 +120,13 @@ def plan(
     fits in it; without it, against +-``cfg.reach_limit_m`` around the default start.
     ``friction`` is the simulator's ``sim.friction_enabled``: the model rollouts must swing
     as the simulator will, or a frictionless swing outgrows the travel planned for it.
+
+    ``arm`` (the simulator's gripper length and singularity margin, ``limits.ArmSpec``):
+    the arm's line per pitch (the default pivot's height, its travel window). With
+    ``cfg.arm_limits == 'urdf'`` the pitch and the start are chosen by
+    ``pitch.select_placement`` (the speed- and torque-limited law rolled out at the real
+    positions; refusal ``ARM_LIMIT`` names the joint), else as without limits, on
+    ``arm``'s travel when ``travel`` is not given.
     """
     theta_o = _angle("theta_initial", theta_initial)
     theta_d = _angle("theta_goal", theta_goal)
@@ -114,6 +141,12 @@ def plan(
                            "nothing to regrasp", Reason.NOTHING_TO_REGRASP)
     # The pitch checks roll the controller out on the model: use the request's own tuning.
     tuned = _tuned(cfg, gain, impact, tolerance, timeout)
+    if arm is not None and cfg.arm_limits == "urdf":
+        return _plan_limited(theta_o, theta_d, pitch, gain, impact, tolerance, timeout, bar,
+                             tuned, arm, friction)
+    if arm is not None and travel is None:
+        def travel(psi: float) -> tuple[float, float]:
+            return arm.window(psi, arm.default_height(psi))
     reach = None
     if travel is not None:
         lo, hi = travel(0.0 if math.isnan(pitch) else pitch)
@@ -121,8 +154,29 @@ def plan(
     psi, reason = _pitch(theta_o, theta_d, pitch, bar, tuned, reach, friction)
     pivot_x = math.nan if travel is None else _place(theta_o, theta_d, psi, bar, tuned, travel,
                                                      friction)
+    line = {}
+    if arm is not None:
+        z = arm.default_height(psi)
+        lo, hi = arm.window(psi, z)
+        line = {"pivot_height": z, "gripper_length": arm.gripper_length, "travel_min": lo,
+                "travel_max": hi}
     return RegraspPlan(theta_o, theta_d, psi, reason, gain, impact, tolerance, timeout,
-                       pivot_x)
+                       pivot_x, **line)
+
+
+def _plan_limited(theta_o: float, theta_d: float, pitch: float, gain: float, impact: float,
+                  tolerance: float, timeout: float, bar: BarParams, cfg: ControllerConfig,
+                  arm: ArmSpec, friction: bool) -> RegraspPlan:
+    choice = select_placement(theta_o, theta_d, pitch, bar, cfg, arm, friction)
+    p = choice.placement
+    if p is None:
+        what = "no usable pitch" if math.isnan(pitch) else f"pitch {_deg(pitch)} cannot"
+        raise RequestError(f"{what} for {_deg(theta_o)} -> {_deg(theta_d)} "
+                           f"within the arm's limits: {choice.text}", choice.reason)
+    how = "chosen automatically: " if math.isnan(pitch) else ""
+    return RegraspPlan(theta_o, theta_d, p.psi, how + choice.text, gain, impact, tolerance,
+                       timeout, p.pivot_x, math.nan, p.pivot_z, arm.gripper_length,
+                       p.window[0], p.window[1])
 
 
 def _place(theta_o: float, theta_d: float, psi: float, bar: BarParams,

@@ -80,11 +80,14 @@ class ModelPlant:
         #: per-jaw force from which friction acts even with ``friction=False``, N
         self.clamp_force = bar.mgl / bar.gamma
 
-    def reset(self, theta_initial: float, pitch: float, theta_goal: float = math.nan) -> None:
-        """Bar at rest at ``theta_initial``, pivot at rest at x = 0; a new episode."""
+    def reset(self, theta_initial: float, pitch: float, theta_goal: float = math.nan,
+              pivot_x: float = 0.0) -> None:
+        """Bar at rest at ``theta_initial``, pivot at rest at ``pivot_x`` (m, absolute when the
+        controller respects the arm's limits); a new episode."""
         phi = wrap(theta_initial + pitch)
         self.state = ModelState(episode=self.state.episode + 1, theta=wrap(theta_initial),
-                                phi=phi, psi=pitch, energy=energy(self.bar, phi, 0.0))
+                                phi=phi, psi=pitch, energy=energy(self.bar, phi, 0.0),
+                                pivot_position=float(pivot_x))
         self._phi = phi
         self._contact = Contact.STICK
 
@@ -130,6 +133,10 @@ class RolloutResult:
     pivot_excursion: tuple[float, float]  # m, (min, max) of x - x_0 over the run
     peak_pivot_acceleration: float
     steps: int
+    # arm_limits urdf: the controller's predicted peak |qdot| / velocityLimit and
+    # |tau| / effortLimit per joint (empty without the arm's limits)
+    predicted_speed_ratio: tuple[float, ...] = ()
+    predicted_effort_ratio: tuple[float, ...] = ()
 
 
 def run(controller: RegraspController, plant: Plant, goal: RegraspGoal | None,
@@ -175,4 +182,5 @@ def run(controller: RegraspController, plant: Plant, goal: RegraspGoal | None,
                     f"(phase {phase.name})")
     return RolloutResult(phase, reason, text, rec.catch_time, rec.theta_final,
                          rec.theta_dot_final, (x_min - x0, x_max - x0),
-                         rec.peak_pivot_acceleration, n)
+                         rec.peak_pivot_acceleration, n, rec.predicted_speed_ratio,
+                         rec.predicted_effort_ratio)

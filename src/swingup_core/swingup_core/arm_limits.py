@@ -165,7 +165,7 @@ class Envelope:
         The joints are those that set each bound (-1: unbounded).
         """
         lo, hi, j_lo, j_hi = -math.inf, math.inf, -1, -1
-        lim = self._effort
+        lim = self._limits
         for i in range(3):
             t = fraction * lim[i]
             al, be = alpha[i], beta[i]
@@ -182,9 +182,8 @@ class Envelope:
                 hi, j_hi = w, i
         return lo, hi, j_lo, j_hi
 
-    @property
-    def _effort(self) -> list[float]:
-        return [float(x) for x in self.effort_limit]
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_limits", [float(x) for x in self.effort_limit])
 
     def stop_caps(self, fraction: float, decel: np.ndarray | float
                   ) -> tuple[np.ndarray, np.ndarray]:

@@ -22,6 +22,7 @@ uint8 WOULD_STICK=10            # friction would stop the bar short of the goal
 uint8 ROLLOUT_FAILS=11          # the model rollout of the plan does not reach DONE
 uint8 PITCH_REFUSED=12          # the requested pitch fails another check
 uint8 UNAVAILABLE=13            # a node the regrasp needs is not there
+uint8 ARM_LIMIT=14              # the arm's joint speed or effort limits do not allow it
 uint8 NO_CATCH=20               # timeout before the goal ellipse (eq. 22) was reached
 uint8 NOT_SETTLED=21            # timeout after the catch: the arm did not come to rest
 uint8 LINEAR_SLIP=22            # the grip lost the bar linearly (eq. 11 violated)

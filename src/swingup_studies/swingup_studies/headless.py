@@ -35,6 +35,7 @@ from typing import Any
 from swingup_controller.algorithm import Phase, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import make_controller
+from swingup_controller.limits import ArmSpec
 from swingup_controller.outcome import Reason
 from swingup_controller.request import RegraspPlan, RequestError, plan
 from swingup_controller.rollout import run
@@ -67,6 +68,7 @@ LABELS: dict[Reason, str] = {
     Reason.ROLLOUT_FAILS: "model rollout fails",
     Reason.PITCH_REFUSED: "pitch refused",
     Reason.UNAVAILABLE: "unavailable",
+    Reason.ARM_LIMIT: "arm limit",
     Reason.NO_CATCH: "no catch (timeout)",
     Reason.NOT_SETTLED: "not settled (timeout)",
     Reason.LINEAR_SLIP: "linear slip",
@@ -129,7 +131,9 @@ def _plan_cached(theta_o: float, theta_d: float, pitch: float | None, bar: BarPa
     psi = math.nan if pitch is None else pitch
     try:
         return plan(theta_o, theta_d, psi, math.nan, math.nan, math.nan, math.nan, bar,
-                    cfg, travel_function(sim_cfg), friction=sim_cfg.friction_enabled)
+                    cfg, travel_function(sim_cfg), friction=sim_cfg.friction_enabled,
+                    arm=ArmSpec(sim_cfg.gripper_length, sim_cfg.singularity_margin,
+                                bar.gravity))
     except RequestError as exc:
         return exc  # kept whole: its sentence and its reason code
 
@@ -266,7 +270,8 @@ def run_regrasp(
         return _row(theta_o, theta_d, ctrl_cfg.estimator, Reason.OTHER, reason=f"reset: {exc}",
                     **common)
     controller = make_controller(ctrl_bar, ctrl_cfg)
-    goal = RegraspGoal(plant.state.episode, regrasp.theta_goal, regrasp.pitch)
+    goal = RegraspGoal(plant.state.episode, regrasp.theta_goal, regrasp.pitch,
+                       **regrasp.goal_fields())
     peak = [0.0]
 
     def watch(state: Any, _cmd: Any) -> None:
