@@ -102,8 +102,12 @@ class RegraspGoal:
 
     @property
     def has_arm(self) -> bool:
-        return all(math.isfinite(v) for v in (self.pivot_x, self.pivot_z, self.gripper_length,
-                                              self.travel_min, self.travel_max))
+        """The line is given: all finite and a window of positive width (a ROS goal that
+        leaves the fields at their 0.0 default has none)."""
+        return (all(math.isfinite(v) for v in (self.pivot_x, self.pivot_z,
+                                                self.gripper_length, self.travel_min,
+                                                self.travel_max))
+                and self.travel_max > self.travel_min)
 
 
 @dataclass(frozen=True)
@@ -214,8 +218,11 @@ class RegraspController:
         self.record = Record(phase=Phase.IMPACT)
         self.phase = Phase.IMPACT
         self._last_key = None  # the state we answered IDLE to gets a fresh answer now
+        limits = ("within the arm's limits" if limiter is not None else
+                  "ideal arm (no arm line in the goal)" if self.cfg.arm_limits == "urdf"
+                  else "ideal arm")
         return True, (f"armed for episode {goal.episode}: theta_goal {goal.theta_goal:.4f} rad, "
-                      f"pitch {goal.pitch:.4f} rad")
+                      f"pitch {goal.pitch:.4f} rad, {limits}")
 
     def _make_limiter(self, goal: RegraspGoal) -> ArmLimiter | None:
         """The arm's limits for this goal (None: ideal arm, see the module doc)."""

@@ -294,7 +294,9 @@ class ControllerNode(Node):
         goal = RegraspGoal(
             episode=request.episode, theta_goal=request.theta_goal, pitch=request.pitch,
             gain=request.gain, impact=request.impact, tolerance=request.tolerance,
-            timeout=request.timeout)
+            timeout=request.timeout, pivot_x=request.pivot_x, pivot_z=request.pivot_height,
+            gripper_length=request.gripper_length, travel_min=request.travel_min,
+            travel_max=request.travel_max)
         ok, message = self.controller.arm(goal)
         self.get_logger().info(f"goal: {message}")
         if not ok:

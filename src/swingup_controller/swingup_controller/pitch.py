@@ -398,23 +398,28 @@ def _limited_verdict(result: RolloutResult, window: tuple[float, float], x0: flo
 
 
 def _needs(theta_o: float, theta_d: float, psi: float, bar: BarParams, cfg: ControllerConfig,
-           spec, x0: float, friction: bool) -> tuple[float, int, str]:
-    """What the ideal-arm law needs of the arm from x0: (ratio, joint, kind) of its peak."""
+           spec, friction: bool) -> tuple[float, int, str]:
+    """What the ideal-arm law needs of the arm: (ratio, joint, kind) of its peak over the
+    swing, its excursion centred in the window as the ideal-arm planner places it."""
     from dataclasses import replace
 
     from swingup_core.arm_limits import LimitTracker
     from swingup_core.friction import Contact, kinetic_torque
     z, window = _line(spec, psi)
     env = _env(spec, psi, z, window)
+    ideal = replace(cfg, arm_limits="none")
+    lo, hi = rollout(theta_o, theta_d, psi, bar, ideal, friction=friction).pivot_excursion
+    x0 = 0.5 * (window[0] + window[1]) - 0.5 * (lo + hi)
     tracker = LimitTracker(env)
 
     def watch(state, cmd) -> None:
+        if cmd.phase not in (Phase.IMPACT, Phase.SWING):
+            return  # the swing's needs (the catch and brake have their own limits)
         fr = (None if state.contact != Contact.SLIP
               else kinetic_torque(bar.nu, cmd.normal_force, state.phi_dot))
         x, v, a = state.pivot_position, state.pivot_velocity, cmd.pivot_acceleration
         tracker.add(x, v, env.torques(x, v, a, bar, state.phi, state.phi_dot, fr))
 
-    ideal = replace(cfg, arm_limits="none")
     plant = ModelPlant(bar, friction=friction, period=cfg.control_period_s)
     plant.reset(theta_o, psi, theta_d, x0)
     goal = RegraspGoal(plant.state.episode, theta_d, psi)
@@ -465,6 +470,8 @@ def select_placement(theta_o: float, theta_d: float, pitch: float, bar: BarParam
                 return PlacementChoice(Placement(psi, x0, z, window, result, text), text,
                                        Reason.NONE)
             failures.append((reason, psi, x0, why))
+            if result.reason == Reason.NO_CATCH:
+                break  # not enough energy within the timeout: another start will not help
         if tried >= LIMITED_ROLLOUTS:
             break
     return PlacementChoice(None, *_limited_refusal(theta_o, theta_d, bar, cfg, spec, failures,
@@ -482,7 +489,7 @@ def _limited_refusal(theta_o, theta_d, bar, cfg, spec, failures, friction) -> tu
         if psi in seen or not math.isfinite(x0):
             continue
         seen.add(psi)
-        needs.append(_needs(theta_o, theta_d, psi, bar, cfg, spec, x0, friction))
+        needs.append(_needs(theta_o, theta_d, psi, bar, cfg, spec, friction))
         if len(seen) >= 2:
             break
     over = [n for n in needs if n[0] > 1.0]
@@ -490,9 +497,9 @@ def _limited_refusal(theta_o, theta_d, bar, cfg, spec, failures, friction) -> tu
     if over and len(over) == len(needs) and arm_limited:
         ratio, joint, kind = min(over, key=lambda n: n[0])
         where = "at every pitch tried" if len(needs) > 1 else "at this pitch"
-        return (f"the arm's limits do not allow it: the law needs at least "
+        return (f"the arm's limits do not allow it: the ideal-arm law needs at least "
                 f"{describe(ratio, joint, kind)} {where}, and the speed- and torque-limited "
-                f"law does not finish ({len(failures)} placements tried: {shown})",
+                f"law does not finish ({len(failures)} placement(s) tried: {shown})",
                 Reason.ARM_LIMIT)
     if any(r == Reason.ARM_LIMIT for r, *_ in failures):
         return f"the arm's limits do not allow it: {shown}", Reason.ARM_LIMIT

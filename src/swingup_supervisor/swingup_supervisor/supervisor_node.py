@@ -47,6 +47,7 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from swingup_controller.config import ControllerConfig
+from swingup_controller.limits import ArmSpec
 from swingup_controller.outcome import Outcome, Reason, Verdict
 from swingup_controller.request import RegraspPlan, RequestError, plan
 from swingup_core import arm as arm_model
@@ -378,7 +379,9 @@ class Supervisor(Node):
                                request.gain, request.impact, request.tolerance,
                                request.timeout, live.bar, live.ctrl,
                                functools.partial(_travel, live),
-                               friction=live.sim.friction_enabled)
+                               friction=live.sim.friction_enabled,
+                               arm=ArmSpec(live.sim.gripper_length,
+                                           live.sim.singularity_margin, live.bar.gravity))
             except RequestError as exc:
                 return refused(exc.reason, str(exc))
             return self._run(regrasp, caller)
@@ -500,7 +503,9 @@ class Supervisor(Node):
         goal = ExecuteRegrasp.Goal(
             episode=episode.number, theta_goal=regrasp.theta_goal, pitch=regrasp.pitch,
             gain=regrasp.gain, impact=regrasp.impact, tolerance=regrasp.tolerance,
-            timeout=regrasp.timeout)
+            timeout=regrasp.timeout, pivot_x=regrasp.pivot_x, pivot_height=regrasp.pivot_height,
+            gripper_length=regrasp.gripper_length, travel_min=regrasp.travel_min,
+            travel_max=regrasp.travel_max)
         wait = self.cfg.service_wait_wall_s
         if not self.execute.wait_for_server(timeout_sec=wait):
             return refused(Reason.UNAVAILABLE, f"the controller's {EXECUTE_ACTION} is not "
