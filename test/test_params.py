@@ -498,7 +498,14 @@ def test_the_readme_gives_the_measured_limit_ratios(monkeypatch):
     stats = simulator.Simulator.stats.fget
     monkeypatch.setattr(simulator.Simulator, "stats",
                         property(lambda sim: seen.append(stats(sim)) or seen[-1]))
-    row = run_regrasp(math.radians(80), math.radians(-110), pitch=math.radians(130))
+    import dataclasses
+
+    from swingup_controller.config import ControllerConfig
+
+    # The README's figures are the ideal arm's (the paper's law, arm_limits: none).
+    ideal = dataclasses.replace(ControllerConfig(), arm_limits="none")
+    row = run_regrasp(math.radians(80), math.radians(-110), pitch=math.radians(130),
+                      ctrl_cfg=ideal)
     assert row["outcome"] == "success"
     effort = seen[-1].peak_torque[0] / seen[-1].effort_limit[0]  # shoulder
     speed = seen[-1].peak_velocity[1] / seen[-1].velocity_limit[1]  # elbow

@@ -268,12 +268,12 @@ class RegraspController:
     def _step(self, state: PlantState) -> Command:
         if self.active:
             self._supervise(state)
+        elif self._goal is not None and state.episode != self._goal.episode:
+            self.phase = Phase.IDLE  # a new episode (reset) ends the last one's DONE/ABORTED
         lim, goal = self.limiter, self._goal
         if (lim is not None and self._started and goal is not None
                 and state.episode == goal.episode and state.step > self._start_step):
             lim.observe(state.pivot_velocity)  # the pivot's x, from its velocity
-        elif self._goal is not None and state.episode != self._goal.episode:
-            self.phase = Phase.IDLE  # a new episode (reset) ends the last one's DONE/ABORTED
         if self.phase == Phase.IMPACT:
             return self._impact_step(state)
         if self.phase == Phase.SWING:
