@@ -43,6 +43,17 @@ the true friction is, as long as it dissipates (eq. 8): with V = (E - E_d)^2 / 2
             limit; elsewhere friction wins a little, made up by the bias below), with
             less friction than predicted (P_f > P_pred, e.g. friction off) it is < 0;
   E > E_d:  dV/dt = (E - E_d)(dE_law + P_f) <= (E - E_d) dE_law <= 0.
+The arm's limits (``controller.arm_limits: urdf``, a second departure): the paper's
+Section III-A lets the arm realise any pivot acceleration; a UR5 cannot (the paper's case 1
+needs 3.11x the elbow's velocity limit). The law here is unchanged, but its output is
+projected by ``swingup_controller.limits.ArmLimiter`` onto the accelerations that keep the
+pivot speed within the joints' velocity limits at the posture, the pivot able to stop
+inside its travel, and the torques within the effort limits. Whenever a = 0 is in that
+interval the projection only scales eq. (18) down, so its sign, and dV/dt <= 0 (eq. 19),
+are kept; where it is not (the pivot must brake for its speed cap or its stop room) the
+energy may fall a little, and the law makes it up on the next half-swing: the energy is
+pumped over several half-swings instead of one.
+
 A two-sided compensation would push a frictionless plant to the fixed point
 E - E_d = +2 nu f_N / (m l Gamma |phi_dot| cos^2 phi) above the goal. The acceleration
 limit clips the sum; for the bare law clipping keeps the sign of eq. (18).
