@@ -240,13 +240,18 @@ def test_a_regrasp_over_the_action_reports_algorithm_1s_own_figures(nodes, peer)
     sim = Simulator(bar, sim_cfg, first_episode=40)
     expected = RegraspController(bar, cfg)
     s = sim.reset(theta_o, plan.pitch, plan.theta_goal, plan.pivot_x)
-    assert expected.arm(RegraspGoal(s.episode, plan.theta_goal, plan.pitch))[0]
+    line = plan.goal_fields()  # the arm's line: both run the law within the arm's limits
+    assert expected.arm(RegraspGoal(s.episode, plan.theta_goal, plan.pitch, **line))[0]
+    assert expected.limiter is not None
 
     nodes(_command(), "controller", env=_env())
     peer.exchange(peer.state(0, episode=s.episode - 1), timeout=30.0)
-    handle = peer.send(episode=s.episode, theta_goal=plan.theta_goal, pitch=plan.pitch)
+    handle = peer.send(episode=s.episode, theta_goal=plan.theta_goal, pitch=plan.pitch,
+                       pivot_x=line["pivot_x"], pivot_height=line["pivot_z"],
+                       gripper_length=line["gripper_length"], travel_min=line["travel_min"],
+                       travel_max=line["travel_max"])
     msg = msgs.ObjectState()
-    for _ in range(3000):
+    for _ in range(5000):
         _fill(msg, s, s.t)
         cmd = peer.exchange(msg)
         mine = expected.update(s)
