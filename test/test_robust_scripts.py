@@ -383,12 +383,9 @@ def test_ctrl_c_in_the_parallel_map_raises_nothing_and_stops_the_workers():
 
 def _ideal_arm(sim: SimConfig, ctrl: ControllerConfig) -> tuple[SimConfig, ControllerConfig]:
     """The paper's ideal arm (issue 12's ``--ideal-arm``): ``sim.limits`` and
-    ``controller.arm_limits`` none, where the configs have them."""
-    def without_limits(cfg, name):
-        names = {f.name for f in dataclasses.fields(cfg)}
-        return dataclasses.replace(cfg, **{name: "none"}) if name in names else cfg
-
-    return without_limits(sim, "limits"), without_limits(ctrl, "arm_limits")
+    ``controller.arm_limits`` none."""
+    return (dataclasses.replace(sim, limits="none"),
+            dataclasses.replace(ctrl, arm_limits="none"))
 
 
 def test_headless_plans_with_the_simulators_friction():

@@ -76,21 +76,7 @@ def overrides(node: str, profiles: tuple[str, ...] | list[str] = ()) -> dict[str
     merged: dict[str, Any] = {}
     for profile in profiles:
         merged.update(PROFILES[profile].get(node, {}))
-    return {name: value for name, value in merged.items() if _known(name)}
-
-
-def _known(name: str) -> bool:
-    """False for ``controller.arm_limits`` while the controller has no such parameter (it
-    refuses unknown ``controller.*`` names): the limit-aware controller of issue 12 comes on
-    its own branch, and the ideal-arm profile must start today's controller too, whose law
-    ignores the limits anyway. TODO(merge of lim-law): drop this filter."""
-    if name != "controller.arm_limits":
-        return True
-    try:
-        from swingup_controller.config import ControllerConfig
-    except ImportError:  # a bring-up without the controller's package: nothing to check
-        return True
-    return "arm_limits" in ControllerConfig.__dataclass_fields__
+    return merged
 
 
 def friction_profiles(friction: bool | str) -> tuple[str, ...]:

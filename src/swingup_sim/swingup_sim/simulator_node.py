@@ -132,21 +132,6 @@ class NodeConfig:
             raise ValueError(f"marker_decimation must be >= 1, got {self.marker_decimation}")
 
 
-def limit_figures(stats) -> tuple[float, float, str]:
-    """(peak joint speed ratio, peak joint effort ratio, limiting joint) of a RunStats.
-
-    RunStats' own ``peak_speed_ratio``, ``peak_effort_ratio`` and ``limiting_joint`` when it
-    has them (issue 12); until then the same figures from its peaks."""
-    if hasattr(stats, "limiting_joint"):
-        return (float(stats.peak_speed_ratio), float(stats.peak_effort_ratio),
-                str(stats.limiting_joint))
-    speed = stats.peak_velocity / stats.velocity_limit
-    effort = stats.torque_ratio
-    worst = np.maximum(speed, effort)
-    joint = arm_model.ARM_JOINTS[int(np.argmax(worst))] if worst.max() > 0.0 else ""
-    return float(speed.max()), float(effort.max()), joint
-
-
 def _stamp(t: float) -> TimeMsg:
     sec, nanosec = divmod(round(t * 1e9), 1_000_000_000)
     return TimeMsg(sec=sec, nanosec=nanosec)
@@ -448,7 +433,9 @@ class SimulatorNode(Node):
         stamp = _stamp(self._t_offset + state.t)
         speed, effort, limiting = math.nan, math.nan, ""
         if status in (SimStatus.AT_REST, SimStatus.HELD):
-            speed, effort, limiting = limit_figures(self.sim.stats)
+            stats = self.sim.stats
+            speed, effort, limiting = (stats.peak_speed_ratio, stats.peak_effort_ratio,
+                                       stats.limiting_joint)
         msg = SimStatus(
             stamp=stamp, episode=state.episode, state=status, step=state.step, fault=fault,
             joint=joint, value=value, limit=limit, text=text, peak_joint_speed_ratio=speed,

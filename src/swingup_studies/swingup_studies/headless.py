@@ -297,7 +297,7 @@ def run_regrasp(
 
     def watch(state: Any, _cmd: Any) -> None:
         peak[0] = max(peak[0], abs(state.pivot_acceleration))
-        fault = getattr(sim, "fault", None)  # a protective stop (the limits) or the edge
+        fault = sim.fault  # a protective stop (the limits) or the edge
         if fault is not None:
             raise _FaultError(fault)
 

@@ -455,8 +455,9 @@ class Supervisor(Node):
             reset = service_call.call(self.reset_client, ResetSim.Request(
                 theta_initial=regrasp.theta_initial, pitch=regrasp.pitch,
                 theta_goal=regrasp.theta_goal, pivot_x=regrasp.pivot_x,
-                # The planned start height (LAW, issue 12); NaN = the simulator's default.
-                pivot_z=getattr(regrasp, "pivot_z", math.nan)),
+                # The height the plan's envelope was built for (the controller limits the
+                # arm along that line): the simulator must run the pivot there too.
+                pivot_z=regrasp.pivot_height),
                 f"the simulator reset ({RESET_SERVICE})", wait, wait, attempts=4)
         except CallError as exc:
             return refused(Reason.UNAVAILABLE, str(exc), pitch_used=regrasp.pitch)
