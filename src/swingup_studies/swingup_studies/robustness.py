@@ -15,7 +15,8 @@ Writes to ``--out`` (default ``out/robustness``): ``robustness.csv`` (one row pe
 ``robustness_summary.csv`` (success share per imperfection, level and estimator),
 ``robustness_thresholds.csv`` (where the share falls below 90 %) and ``robustness.png``
 (small multiples: one panel per imperfection, share of successful regrasps against the
-level, without and with the EKF). Parallel (``--jobs``, all cores by default), with a
+level, without and with the EKF). Parallel (``--jobs`` Dask workers on this machine, all
+cores by default, or ``--scheduler ADDRESS``: ``swingup_studies.cluster``), with a
 progress line; Ctrl-C keeps what is done (exit status 130). ``--quick``: the two paper
 cases and only the strongest level of each imperfection (for tests).
 """
@@ -30,14 +31,15 @@ from collections import Counter, defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
-from swingup_studies.sweep import (
+from swingup_studies.cluster import (
     Progress,
+    add_arguments,
+    check_arguments,
     default_jobs,
-    default_out,
-    parallel_map,
-    sigint_deferred,
-    write_csv,
+    describe,
+    run_map,
 )
+from swingup_studies.sweep import default_out, sigint_deferred, write_csv
 
 #: Share of successful regrasps reported as the threshold.
 THRESHOLD = 0.9
@@ -287,8 +289,7 @@ def _limit(t: dict | None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="robustness", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--jobs", type=int, default=default_jobs(),
-                        help="worker processes (default: all cores)")
+    add_arguments(parser, default_jobs())
     parser.add_argument("--out", type=Path, default=default_out("robustness"),
                         help="output directory (default out/robustness under $SWINGUP_ROOT, "
                         "else under the current directory)")
@@ -297,8 +298,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true",
                         help="the two paper cases, only no and the strongest level (tests)")
     args = parser.parse_args(argv)
-    if args.jobs < 1:
-        parser.error("--jobs must be >= 1")
+    check_arguments(parser, args)
     keys = [k.strip() for k in args.studies.split(",") if k.strip()] or list(STUDIES)
     unknown = [k for k in keys if k not in STUDIES]
     if unknown:
@@ -311,9 +311,9 @@ def main(argv: list[str] | None = None) -> int:
 
     tasks = tasks_for(studies, levels_of, pairs)
     print(f"robustness: {len(tasks)} regrasps ({len(studies)} imperfections, {pairs} pairs, "
-          f"without and with the EKF), {args.jobs} jobs", file=sys.stderr)
+          f"without and with the EKF), {describe(args)}", file=sys.stderr)
     progress = Progress(len(tasks), "robustness")
-    results, interrupted = parallel_map(run_task, tasks, args.jobs, progress)
+    results, interrupted = run_map(run_task, tasks, args, progress)
     with sigint_deferred():  # the outputs are written whole
         progress.close()
         elapsed = time.monotonic() - progress.start

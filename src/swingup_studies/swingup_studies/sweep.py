@@ -10,7 +10,9 @@ the catch time, the peak commanded pivot acceleration) to ``--out`` (default
 ``out/sweep``). Ctrl-C stops it cleanly: the pairs done so far are
 written (the map shows the rest as "not run") and the exit status is 130.
 
-The progress line (stderr) and the parallel runner are shared with ``robustness.py``.
+Where the pairs run: a LocalCluster of ``--jobs`` Dask workers on this machine by default,
+``--scheduler ADDRESS`` a running Dask cluster, ``--jobs 1`` this process
+(``swingup_studies.cluster``, shared with ``robustness.py``, as is the progress line).
 """
 
 from __future__ import annotations
@@ -19,17 +21,26 @@ import argparse
 import contextlib
 import csv
 import math
-import multiprocessing
 import os
-import queue
 import signal
 import sys
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
+
+# Where the tasks run (Dask distributed), and the progress line; re-exported for
+# robustness.py and the tests.
+from swingup_studies.cluster import (
+    Progress,
+    add_arguments,
+    check_arguments,
+    default_jobs,
+    describe,
+    parallel_map,  # noqa: F401  (re-exported: sweep.parallel_map)
+    run_map,
+)
 
 #: The paper's two cases (Section V): (theta_initial, theta_goal), deg.
 PAPER_CASES = ((80, -110), (-80, 110))
@@ -70,65 +81,7 @@ COLOURS = {
 }
 
 
-# ---------------------------------------------------------------------- progress + pool
-
-
-def _format_time(seconds: float) -> str:
-    if not math.isfinite(seconds):
-        return "--:--"
-    m, s = divmod(round(seconds), 60)
-    return f"{m}:{s:02d}"
-
-
-class Progress:
-    """A one-line progress bar on stderr (redrawn in place on a terminal, else a line every
-    10 %), with counts of the outcomes. Wall-clock time is for display only."""
-
-    def __init__(self, total: int, label: str, stream=sys.stderr, width: int = 28) -> None:
-        self.total, self.label, self.stream, self.width = total, label, stream, width
-        self.done = 0
-        self.counts: Counter[str] = Counter()
-        self.start = time.monotonic()
-        self._last_draw = 0.0
-        self._tty = hasattr(stream, "isatty") and stream.isatty()
-        self._next_line = 0.1
-
-    def update(self, outcome: str) -> None:
-        self.done += 1
-        self.counts[outcome] += 1
-        now = time.monotonic()
-        fraction = self.done / self.total if self.total else 1.0
-        if self._tty:
-            if now - self._last_draw >= 0.1 or self.done == self.total:
-                self._last_draw = now
-                self.stream.write("\r" + self.line() + "\033[K")
-                self.stream.flush()
-        elif fraction >= self._next_line or self.done == self.total:
-            self._next_line = math.floor(fraction * 10 + 1) / 10
-            self.stream.write(self.line() + "\n")
-            self.stream.flush()
-
-    def line(self) -> str:
-        elapsed = time.monotonic() - self.start
-        fraction = self.done / self.total if self.total else 1.0
-        filled = round(self.width * fraction)
-        rate = self.done / elapsed if elapsed > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else math.inf
-        counts = " ".join(f"{k} {self.counts[k]}" for k in ("success", "rejected", "failed")
-                          if k in self.counts or k == "success")
-        return (f"{self.label} [{'#' * filled}{'-' * (self.width - filled)}] "
-                f"{self.done}/{self.total} {100 * fraction:3.0f}%  {counts}  "
-                f"{rate:.1f}/s  elapsed {_format_time(elapsed)}  eta {_format_time(eta)}")
-
-    def close(self) -> None:
-        if self._tty:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C is the parent's to handle (it stops the workers)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+# ---------------------------------------------------------------------- outputs
 
 
 def default_out(study: str) -> Path:
@@ -136,71 +89,6 @@ def default_out(study: str) -> Path:
     ``scripts/sweep`` writes where it always did), else under the current directory (an
     installed package has no checkout to find from its own path)."""
     return Path(os.environ.get("SWINGUP_ROOT") or ".") / "out" / study
-
-
-def default_jobs() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
-        os.cpu_count() or 1)
-
-
-#: Put on the results queue by the SIGINT handler.
-_STOP = object()
-
-
-def parallel_map(fn: Callable[[Any], dict], tasks: Sequence[Any], jobs: int,
-                 progress: Progress) -> tuple[list[dict | None], bool]:
-    """``fn`` over ``tasks`` in ``jobs`` processes; ``(results in task order, interrupted)``.
-
-    Each result must be a dict with an ``outcome`` (counted on the progress line). On Ctrl-C
-    (SIGINT) the queued tasks are cancelled, the workers stopped at once (the tasks they were
-    on are dropped) and the results so far returned (None for the rest).
-
-    Why no KeyboardInterrupt here: raised at an arbitrary point of the main thread, it can
-    leave a future's lock held (``concurrent.futures.wait`` takes every pending future's
-    condition in a loop), and the executor's manager thread then blocks forever on it,
-    so the sweep and its workers never exit (issue 18). The handler below only puts a
-    marker on a ``queue.SimpleQueue`` (reentrant, safe in a signal handler), which the
-    loop reads beside the results the futures' callbacks put there.
-    """
-    results: list[dict | None] = [None] * len(tasks)
-    if jobs <= 1:
-        try:
-            for i, task in enumerate(tasks):
-                results[i] = fn(task)
-                progress.update(results[i]["outcome"])
-        except KeyboardInterrupt:
-            return results, True
-        return results, False
-    finished: queue.SimpleQueue = queue.SimpleQueue()
-    previous = signal.signal(signal.SIGINT, lambda _sig, _frame: finished.put(_STOP))
-    before = set(multiprocessing.active_children())
-    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint)
-    futures = []
-    interrupted = True  # until every result is in (an exception also stops the workers)
-    try:
-        for i, task in enumerate(tasks):
-            fut = pool.submit(fn, task)
-            fut.add_done_callback(lambda f, i=i: finished.put((i, f)))
-            futures.append(fut)
-        left = len(tasks)
-        while left:
-            item = finished.get()
-            if item is _STOP:
-                break
-            i, fut = item
-            left -= 1
-            results[i] = fut.result()
-            progress.update(results[i]["outcome"])
-        interrupted = left > 0
-    finally:
-        if interrupted:
-            for fut in futures:
-                fut.cancel()
-            for child in set(multiprocessing.active_children()) - before:
-                child.terminate()  # the pool's workers: the manager thread then winds up
-        pool.shutdown(wait=True)
-        signal.signal(signal.SIGINT, previous)
-    return results, interrupted
 
 
 @contextlib.contextmanager
@@ -344,8 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="sweep", description=__doc__.split("\n\n")[0])
     parser.add_argument("--step", type=float, default=10.0,
                         help="grid spacing, deg (must divide 360; default 10)")
-    parser.add_argument("--jobs", type=int, default=default_jobs(),
-                        help="worker processes (default: all cores)")
+    add_arguments(parser, default_jobs())
     parser.add_argument("--out", type=Path, default=default_out("sweep"),
                         help="output directory (default out/sweep under $SWINGUP_ROOT, else "
                         "under the current directory)")
@@ -357,17 +244,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true",
                         help=f"a {QUICK_STEP:g} deg grid (16 pairs), for tests")
     args = parser.parse_args(argv)
-    if args.jobs < 1:
-        parser.error("--jobs must be >= 1")
+    check_arguments(parser, args)
     step = QUICK_STEP if args.quick else args.step
     angles = grid(step)
     tasks = [(a, b, args.estimator, args.pitch) for a in angles for b in angles]
     progress = Progress(len(tasks), "sweep")
     pitch = "automatic pitch" if args.pitch is None else f"pitch {args.pitch:g} deg"
     print(f"sweep: {len(tasks)} pairs ({len(angles)} x {len(angles)} every {step:g} deg), "
-          f"friction on, {pitch}, estimator {args.estimator}, {args.jobs} jobs",
+          f"friction on, {pitch}, estimator {args.estimator}, {describe(args)}",
           file=sys.stderr)
-    results, interrupted = parallel_map(run_pair, tasks, args.jobs, progress)
+    results, interrupted = run_map(run_pair, tasks, args, progress)
     with sigint_deferred():  # the outputs are written whole
         progress.close()
         elapsed = time.monotonic() - progress.start
