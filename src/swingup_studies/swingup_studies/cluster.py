@@ -372,7 +372,7 @@ def dask_map(fn: Callable[[Any], dict], tasks: Sequence[Any], progress: Progress
     futures: list = []
     try:
         if own:
-            client, cluster = (connect(scheduler, label) if scheduler
+            client, cluster = ((connect(scheduler, label), None) if scheduler
                                else local_cluster(jobs))
         if not finished.empty():  # Ctrl-C while the cluster started
             return results, True
@@ -405,8 +405,8 @@ def dask_map(fn: Callable[[Any], dict], tasks: Sequence[Any], progress: Progress
             if i is None:
                 raise StudyError(f"{label}: lost the Dask cluster ({type(value).__name__}: "
                                  f"{value})")
-            if fut.status != "finished":
-                raise _failed(label, tasks[i], value)
+            if fut.status != "finished":  # (the value is then an exc_info tuple)
+                raise _failed(label, tasks[i], fut.exception(timeout=10))
             left -= 1
             results[i] = value
             progress.update(value["outcome"])
