@@ -220,3 +220,21 @@ def test_a_task_that_raises_stops_the_map_with_one_line(where):
     text = str(caught.value)
     assert caught.value.code == text and "\n" not in text
     assert text.startswith("sweep: task ('eighty', -110.0, 'none') failed: TypeError")
+
+
+def test_a_local_cluster_listens_on_loopback_only():
+    """The scheduler, its HTTP routes and every worker of the default LocalCluster bind
+    127.0.0.1 (no dashboard on all interfaces)."""
+    import psutil
+
+    client, local = cluster.local_cluster(2)
+    try:
+        pids = [os.getpid(), *client.run(os.getpid).values()]
+        bound = [c.laddr for pid in pids
+                 for c in psutil.Process(pid).net_connections(kind="inet")
+                 if c.status == psutil.CONN_LISTEN]
+        assert len(bound) >= 3  # the scheduler, the workers
+        assert {a.ip for a in bound} == {"127.0.0.1"}, bound
+    finally:
+        client.close()
+        local.close()

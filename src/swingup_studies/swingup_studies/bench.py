@@ -4,7 +4,7 @@ The library of ``scripts/bench`` (its thin entry point). The graph sections star
 through the project's launcher, ``scripts/lib/graph.py`` (and take their domain through
 ``scripts/lib/domains.py``), found under ``$SWINGUP_ROOT``: see :func:`tools`.
 
-    scripts/bench [--json] [--rounds N] [--only lib,ros,latency,batch]
+    scripts/bench [--json] [--rounds N] [--only lib,ros,latency,batch,sweep]
 
 1. ``lib``: the library closed loop (Simulator + RegraspController, no ROS) of the paper's
    first case (80 -> -110 deg at pitch 130 deg, friction on, physics as configured): wall
@@ -24,6 +24,9 @@ through the project's launcher, ``scripts/lib/graph.py`` (and take their domain 
    answer with the same step), p50 and p99 over a regrasp. Goal: p99 below one period.
 4. ``batch``: regrasps per second (plan + closed loop, no ROS) with one worker process per
    core, and the scaling from 1 to 2 processes. Goal: >= 1.8x.
+5. ``sweep``: the sweep's regrasps per second (pairs of the 30 deg grid, each planned cold)
+   in the process pool, on a LocalCluster of 1 Dask worker and on one of 2 (issue 17),
+   rounds interleaved. Goal: Dask with 2 workers at >= 90 % of the pool.
 
 Every process runs with discovery on loopback and a ROS_DOMAIN_ID of this run's own (held by
 a lock file in 100..199, clear of the tests' 10..99). The machine is shared: rounds are
@@ -59,6 +62,7 @@ GOALS = {
     "ros_recorder_on_over_off": (">=", 0.90),
     "latency_p99_ms": ("<", 1.0),
     "batch_scaling_2_over_1": (">=", 1.8),
+    "sweep_dask_2_over_pool": (">=", 0.90),  # issue 17: Dask's overhead at most 10 %
 }
 
 
@@ -320,6 +324,101 @@ def bench_batch(rounds: int, jobs: int) -> dict[str, Any]:
         # regrasps per CPU second, 2 processes over 1: ~1 = the work itself scales.
         "batch_cpu_efficiency_2_over_1": (all_cores / busy) / (one / cpu_busy[1]),
         "batch_jobs_per_round": jobs,
+    }
+
+
+# --------------------------------------------------------------------------- 5. sweep
+
+
+def _sweep_job(task: tuple) -> dict:
+    """One pair of the sweep as ``scripts/sweep`` runs it, planned cold (the sweep plans
+    each pair once; a worker's plan cache must not favour the executor that ran it before)."""
+    from swingup_studies import headless, sweep
+
+    headless._plan_cached.cache_clear()
+    return sweep.run_pair(task)
+
+
+def _empty_job(_task: Any) -> dict:
+    """A task that does nothing: what the executor itself costs per task."""
+    return {"outcome": "success"}
+
+
+def bench_sweep(rounds: int) -> dict[str, Any]:
+    """The sweep's regrasps per second in the process pool (``--executor processes``), on a
+    LocalCluster of 1 Dask worker and on one of 2 (``cluster.dask_map``, the studies' own
+    code path), each started and warmed once, rounds interleaved in a rotating order."""
+    import io
+    from concurrent.futures import ProcessPoolExecutor
+
+    from swingup_studies import cluster, sweep
+
+    angles = sweep.grid(30.0)
+    pairs = [(a, b, "none", None) for a in angles for b in angles]
+    tasks = pairs[::len(pairs) // (8 * (os.cpu_count() or 1))]  # spread over the grid
+    cores = os.cpu_count() or 1
+    t0 = time.perf_counter()
+    client2, cluster2 = cluster.local_cluster(cores)
+    cluster.check_versions(client2, "bench")
+    startup = time.perf_counter() - t0
+    client1, cluster1 = cluster.local_cluster(1)
+    # spawned, as Dask's workers are (this process has the clusters' threads: no fork)
+    pool = ProcessPoolExecutor(cores, mp_context=mp.get_context("spawn"),
+                               initializer=cluster._ignore_sigint)
+
+    def quiet() -> cluster.Progress:
+        return cluster.Progress(len(tasks), "bench", stream=io.StringIO())
+
+    runners = {
+        "pool": lambda: list(pool.map(_sweep_job, tasks)),
+        "dask_1": lambda: cluster.dask_map(_sweep_job, tasks, quiet(), client=client1)[0],
+        "dask_2": lambda: cluster.dask_map(_sweep_job, tasks, quiet(), client=client2)[0],
+    }
+    rates: dict[str, list[float]] = {k: [] for k in runners}
+    rows: dict[str, list] = {}
+    try:
+        for name, fn in runners.items():  # warm: imports, the model, every worker
+            rows[name] = fn()
+        for r in range(rounds):
+            names = list(runners)
+            names = names[r % len(names):] + names[:r % len(names)]
+            for name in names:
+                t0 = time.perf_counter()
+                got = runners[name]()
+                rates[name].append(len(tasks) / (time.perf_counter() - t0))
+                if repr(got) != repr(rows[name]):  # repr: NaN == NaN
+                    raise RuntimeError(f"sweep on {name}: other rows than its warm-up's")
+            progress(f"sweep round {r + 1}/{rounds}: " + ", ".join(
+                f"{k} {v[-1]:.2f}" for k, v in rates.items()) + " regrasps/s")
+        # The executors' own cost per task, with tasks that do nothing (best of 3): less
+        # at the mercy of the machine's load than the rates of whole regrasps.
+        empty = list(range(400))
+        t_pool = min(_timed(lambda: list(pool.map(_empty_job, empty))) for _ in range(3))
+        t_dask = min(_timed(lambda: cluster.dask_map(_empty_job, empty, quiet(),
+                                                     client=client2)) for _ in range(3))
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        for client, local in ((client1, cluster1), (client2, cluster2)):
+            client.close()
+            local.close()
+    same = repr(rows["pool"]) == repr(rows["dask_1"]) == repr(rows["dask_2"])
+    return {
+        "sweep_pairs_per_round": len(tasks),
+        "sweep_regrasps_per_s_pool": max(rates["pool"]),
+        "sweep_regrasps_per_s_dask_1": max(rates["dask_1"]),
+        "sweep_regrasps_per_s_dask_2": max(rates["dask_2"]),
+        # each round's own ratio (measured back to back), median over the rounds
+        "sweep_dask_2_over_pool": statistics.median(
+            a / b for a, b in zip(rates["dask_2"], rates["pool"], strict=True)),
+        "sweep_dask_2_over_1": statistics.median(
+            a / b for a, b in zip(rates["dask_2"], rates["dask_1"], strict=True)),
+        "sweep_dask_startup_s": startup,
+        "sweep_pool_ms_per_empty_task": t_pool / len(empty) * 1e3,
+        "sweep_dask_ms_per_empty_task": t_dask / len(empty) * 1e3,
+        # Dask's cost per task over the pool's, against the pool's wall time per regrasp
+        "sweep_dask_overhead_share": (t_dask - t_pool) / len(empty)
+        * max(rates["pool"]),
+        "sweep_same_rows_everywhere": same,
     }
 
 
@@ -761,6 +860,13 @@ TABLE = [
     ("latency_p99_ms", "free-running state -> command p99, ms", "{:.3f}"),
     ("batch_regrasps_per_s", "batch regrasps/s, all cores", "{:.1f}"),
     ("batch_scaling_2_over_1", "  scaling 1 -> 2 processes", "{:.2f}x"),
+    ("sweep_regrasps_per_s_pool", "sweep regrasps/s, process pool", "{:.2f}"),
+    ("sweep_regrasps_per_s_dask_1", "sweep regrasps/s, Dask 1 worker", "{:.2f}"),
+    ("sweep_regrasps_per_s_dask_2", "sweep regrasps/s, Dask 2 workers", "{:.2f}"),
+    ("sweep_dask_2_over_pool", "  Dask 2 workers / process pool*", "{:.0%}"),
+    ("sweep_pool_ms_per_empty_task", "  pool's own cost per task, ms", "{:.2f}"),
+    ("sweep_dask_ms_per_empty_task", "  Dask's own cost per task, ms", "{:.2f}"),
+    ("sweep_dask_overhead_share", "  Dask's extra cost / regrasp (pool)", "{:.1%}"),
 ]
 
 
@@ -781,8 +887,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bench", description=__doc__.split("\n")[0])
     p.add_argument("--json", action="store_true", help="last line: one JSON object")
     p.add_argument("--rounds", type=int, default=7, help="interleaved rounds per figure")
-    p.add_argument("--only", default="lib,ros,latency,batch",
-                   help="comma-separated sections (lib, ros, latency, batch)")
+    p.add_argument("--only", default="lib,ros,latency,batch,sweep",
+                   help="comma-separated sections (lib, ros, latency, batch, sweep)")
     p.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.echo:
@@ -796,6 +902,7 @@ def main(argv: list[str] | None = None) -> int:
     errors: dict[str, str] = {}
     steps = [("lib", lambda: bench_library(args.rounds)),
              ("batch", lambda: bench_batch(args.rounds, 8 * (os.cpu_count() or 1))),
+             ("sweep", lambda: bench_sweep(args.rounds)),
              ("ros", lambda: bench_ros(args.rounds, work)),
              ("latency", lambda: bench_latency(args.rounds, work))]
     try:

@@ -310,7 +310,9 @@ def local_cluster(jobs: int):
 
     cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
                            host="127.0.0.1", dashboard_address=None,
-                           worker_dashboard_address=None, silence_logs=logging.ERROR)
+                           worker_dashboard_address=None, silence_logs=logging.ERROR,
+                           # its HTTP routes (health, metrics) on a free loopback port
+                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
     return Client(cluster, set_as_default=False), cluster
 
 
