@@ -238,3 +238,29 @@ def test_a_local_cluster_listens_on_loopback_only():
     finally:
         client.close()
         local.close()
+
+
+def test_ctrl_c_at_a_terminal_stops_the_local_cluster_quietly(tmp_path):
+    """Ctrl-C at a terminal signals the whole process group, the LocalCluster's workers
+    too: they leave it to the sweep, which keeps what is done (exit 130, partial CSV and
+    PNG), with no worker's traceback and no process left behind."""
+    proc = subprocess.Popen([str(ROOT / "scripts" / "sweep"), "--step", "30", "--jobs", "2",
+                             "--out", str(tmp_path)], cwd=ROOT, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    assert proc.stderr is not None
+    seen = []
+    for line in proc.stderr:
+        seen.append(line)
+        if line.startswith("sweep [") and " 0/" not in line:
+            os.killpg(proc.pid, signal.SIGINT)
+            break
+    rest = proc.communicate(timeout=120)[1]
+    assert proc.returncode == 130, "".join(seen) + rest
+    assert "Traceback" not in rest and "KeyboardInterrupt" not in rest, rest
+    assert 0 < len(list(csv.DictReader((tmp_path / "sweep.csv").open()))) < 144
+    assert (tmp_path / "sweep.png").is_file()
+    deadline = time.monotonic() + 15  # (multiprocessing's resource tracker exits last)
+    while (left := subprocess.run(["pgrep", "-a", "-s", str(proc.pid)], capture_output=True,
+                                  text=True).stdout) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert left == "", left

@@ -301,6 +301,24 @@ def parallel_map(fn: Callable[[Any], dict], tasks: Sequence[Any], jobs: int,
     return results, interrupted
 
 
+@functools.cache
+def ignore_sigint_plugin() -> type:
+    """The Dask worker plugin of the LocalCluster (a class made on first use: importing
+    distributed costs a study that runs in this process): Ctrl-C in a terminal reaches
+    the whole process group, and it is the client's to handle (it stops the study, then
+    the cluster); a worker that took it would die with a traceback instead."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class IgnoreSigint(WorkerPlugin):
+        name = "swingup-ignore-sigint"
+
+        def setup(self, worker) -> None:
+            with contextlib.suppress(ValueError):  # not the process's main thread
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return IgnoreSigint
+
+
 def local_cluster(jobs: int):
     """A Dask LocalCluster of ``jobs`` worker processes, one thread each, on loopback only,
     without dashboards, quiet; and its Client."""
@@ -313,7 +331,9 @@ def local_cluster(jobs: int):
                            worker_dashboard_address=None, silence_logs=logging.ERROR,
                            # its HTTP routes (health, metrics) on a free loopback port
                            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
-    return Client(cluster, set_as_default=False), cluster
+    client = Client(cluster, set_as_default=False)
+    client.register_plugin(ignore_sigint_plugin()())  # also on a restarted worker
+    return client, cluster
 
 
 def connect(address: str, label: str):
