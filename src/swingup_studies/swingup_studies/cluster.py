@@ -74,11 +74,9 @@ class StudyError(SystemExit):
 
 @functools.cache
 def project_version() -> str:
-    """``swingup <package version>+<digest> (pinocchio X, numpy Y)``: the digest covers the
+    """``swingup <digest> (pinocchio X, numpy Y)``: the digest covers the
     sources of :data:`PACKAGES` as this process imports them and the parameter files they
     read, so two processes with the same string compute the same rows."""
-    from importlib import metadata
-
     import numpy
     import pinocchio
 
@@ -94,11 +92,9 @@ def project_version() -> str:
         importlib.import_module(package)
         digest.update(f"config/{file}\0".encode())
         digest.update((params.config_dir(package, file) / file).read_bytes())
-    try:
-        release = metadata.version("swingup_studies")
-    except metadata.PackageNotFoundError:
-        release = "unreleased"
-    return (f"swingup {release}+{digest.hexdigest()[:12]} (pinocchio {pinocchio.__version__}, "
+    # No release number: a worker may import the packages from a checkout's src/ (no
+    # installed metadata), and the digest is what says that two trees compute alike.
+    return (f"swingup {digest.hexdigest()[:12]} (pinocchio {pinocchio.__version__}, "
             f"numpy {numpy.__version__})")
 
 
