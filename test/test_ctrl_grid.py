@@ -1,9 +1,11 @@
 """A grid of (theta_initial, theta_goal) pairs with automatic pitch, friction on, in the
-simulator library (UR5 at its default pivot, as the supervisor runs it).
+simulator library, planned as the supervisor plans it (pitch, pivot placement, the arm's
+line for the limit-aware law) and run on the default plant: the UR5 with its URDF limits.
 
-Every pair the pitch selection accepts must succeed (DONE within 0.5 deg and 0.05 rad/s,
-no linear slip, no workspace fault); every pair it rejects must come with a reason. The
-counts are printed (pytest -s).
+Every pair the planner accepts must succeed (DONE within 0.5 deg and 0.05 rad/s, no
+linear slip, no workspace fault, no protective stop, every joint's peak speed and torque
+within its URDF limit); every pair it rejects must come with a reason code. The counts are
+printed (pytest -s).
 """
 
 from __future__ import annotations
@@ -12,10 +14,11 @@ import math
 
 from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
-from swingup_controller.pitch import select_pitch
+from swingup_controller.request import RegraspPlan, RequestError
 from swingup_controller.rollout import run
 from swingup_core.bar import BarParams, wrap
 from swingup_sim.simulator import SimConfig, Simulator, WorkspaceError
+from swingup_studies.headless import plan_regrasp
 
 BAR = BarParams()
 CFG = ControllerConfig()
@@ -31,15 +34,22 @@ def _pairs() -> list[tuple[int, int]]:
     return pairs
 
 
-def _regrasp(sim: Simulator, theta_o: float, theta_d: float, psi: float) -> str:
+def _regrasp(sim: Simulator, plan: RegraspPlan) -> str:
     """'' on success, else what went wrong."""
-    sim.reset(theta_o, psi, theta_d)
+    theta_d = plan.theta_goal
+    sim.reset(plan.theta_initial, plan.pitch, theta_d, plan.pivot_x, plan.pivot_height)
     ctl = RegraspController(BAR, CFG)
+    goal = RegraspGoal(sim.state.episode, theta_d, plan.pitch, **plan.goal_fields())
     try:
-        result = run(ctl, sim, RegraspGoal(sim.state.episode, theta_d, psi), 6.0)
+        result = run(ctl, sim, goal, 6.0)
     except WorkspaceError as exc:
         return f"workspace: {exc}"
-    s = sim.state
+    s, stats = sim.state, sim.stats
+    if sim.fault is not None:
+        return f"fault: {sim.fault.text}"
+    if stats.peak_speed_ratio > 1.0 or stats.peak_effort_ratio > 1.0:
+        return (f"past a limit: speed {stats.peak_speed_ratio:.3f}, effort "
+                f"{stats.peak_effort_ratio:.3f} ({stats.limiting_joint})")
     error = abs(wrap(s.theta - theta_d))
     if result.phase != Phase.DONE:
         return f"{result.phase.name}: {result.text}"
@@ -50,23 +60,26 @@ def _regrasp(sim: Simulator, theta_o: float, theta_d: float, psi: float) -> str:
 
 
 def test_grid_with_automatic_pitch():
-    sim = Simulator(BAR, SimConfig(friction_enabled=True))
+    sim_cfg = SimConfig(friction_enabled=True)
+    assert sim_cfg.limits == "urdf" and CFG.arm_limits == "urdf"  # the default plant
+    sim = Simulator(BAR, sim_cfg)
     pairs = _pairs()
     assert len(pairs) >= 50
     accepted, rejected, failures, errors = 0, 0, [], []
     for a, b in pairs:
-        psi, reason, code = select_pitch(D(a), D(b), BAR, CFG)
-        if psi is None:
+        try:
+            plan = plan_regrasp(D(a), D(b), None, BAR, CFG, sim_cfg)
+        except RequestError as exc:
             rejected += 1
-            assert reason.strip() and code.is_refusal, (a, b, code)
+            assert str(exc).strip() and exc.reason.is_refusal, (a, b, exc.reason)
             continue
         accepted += 1
-        problem = _regrasp(sim, D(a), D(b), psi)
+        problem = _regrasp(sim, plan)
         if problem:
-            failures.append(f"{a} -> {b} deg at psi {math.degrees(psi):.1f}: {problem}")
+            failures.append(f"{a} -> {b} deg at psi {math.degrees(plan.pitch):.1f}: {problem}")
         else:
             errors.append(abs(math.degrees(wrap(sim.state.theta - D(b)))))
     print(f"\ngrid: {len(pairs)} pairs, {accepted} accepted, {rejected} rejected with a reason, "
           f"{accepted - len(failures)} succeeded; worst final error {max(errors):.3f} deg")
     assert not failures, "\n".join(failures)
-    assert accepted >= 50 and rejected >= 6
+    assert accepted >= 70 and rejected >= 6

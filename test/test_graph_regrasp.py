@@ -48,8 +48,10 @@ def test_paper_case_two_swing_down_with_friction(client_node, friction_graph) ->
     (math.nan, -110.0, 130.0, "theta_initial must be a finite angle", "BAD_REQUEST"),
     (80.0, 400.0, 130.0, "outside [-180, 180] deg", "BAD_REQUEST"),
     (80.0, -110.0, 1000.0, "pitch", "BAD_REQUEST"),
-    # phi_o = 30 deg, phi_d = -160: no swing-up
-    (80.0, -110.0, -50.0, "cannot regrasp", "TRAVEL ROLLOUT_FAILS"),
+    # phi_o = 10 deg, phi_d = 180: a swing-down that stays on one side, (26) fails. (Pitch
+    # -50 deg, refused for travel by the unlimited law, now fits: the limit-aware law pumps
+    # within the arm's speed and travel.)
+    (80.0, -110.0, -70.0, "cannot regrasp", "SAME_SIDE"),
     (80.0, 80.0, None, "nothing to regrasp", "NOTHING_TO_REGRASP"),
 ])
 def test_bad_requests_are_refused_with_a_reason(client_node, friction_graph, theta_from,

@@ -13,7 +13,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from swingup_controller.config import ControllerConfig
 from swingup_core.bar import BarParams, energy
 from swingup_core.friction import Contact
 from swingup_sim.imperfections import (
@@ -266,10 +265,13 @@ def test_imperfect_plant_on_the_simulator_delays_the_measured_bar():
 
 
 def test_the_torque_limit_clips_the_arm_torques():
-    """The paper's case 1 at the paper's pitch, pivot at the +x end of the travel: the
-    ideal arm needs more shoulder torque than the UR5's 150 N m; limited, it never has it."""
-    regrasp = headless.plan_regrasp(D(80), D(-110), D(130), BAR, ControllerConfig(),
-                                    SimConfig())
+    """The paper's case 1 at the paper's pitch, pivot 1 cm from the +x end of the travel,
+    driven at -40 m/s^2: the ideal arm needs more shoulder torque than the UR5's 150 N m;
+    limited, it never has it. (The planner no longer starts there: at the outer end the
+    elbow reaches its speed limit in 16 ms, but the shoulder saturates first.)"""
+    start_x = headless.travel_function(SimConfig())(D(130))[1] - 0.01
+    regrasp = SimpleNamespace(theta_initial=D(80), pitch=D(130), theta_goal=D(-110),
+                              pivot_x=start_x)
     peaks = {}
     for scale in (0.0, 1.0, 0.6):
         # scale 0 here: the ideal arm (limits none; under the default limits urdf, 0 would
@@ -279,6 +281,8 @@ def test_the_torque_limit_clips_the_arm_torques():
         sim.reset(regrasp.theta_initial, regrasp.pitch, regrasp.theta_goal, regrasp.pivot_x)
         for _ in range(60):
             sim.step(-40.0, 2.0)
+            if sim.fault is not None:  # the protective stop at the elbow's speed limit
+                break
         stats = sim.stats
         peaks[scale] = stats.peak_torque
         if scale:

@@ -163,7 +163,7 @@ def test_a_quick_robustness_run_writes_its_csvs_and_png(tmp_path):
         ("latency", 0, "none"): 1.0,
         ("latency", 0, "ekf"): 1.0,
         ("latency", 1, "none"): 0.0,
-        ("latency", 1, "ekf"): 0.5,
+        ("latency", 1, "ekf"): 1.0,  # the limit-aware law (issue 12) holds it
         ("mass", 0, "none"): 1.0,
         ("mass", 0, "ekf"): 1.0,
         ("mass", 1, "none"): 0.0,

@@ -170,8 +170,9 @@ def _plan_limited(theta_o: float, theta_d: float, pitch: float, gain: float, imp
     choice = select_placement(theta_o, theta_d, pitch, bar, cfg, arm, friction)
     p = choice.placement
     if p is None:
-        what = "no usable pitch" if math.isnan(pitch) else f"pitch {_deg(pitch)} cannot"
-        raise RequestError(f"{what} for {_deg(theta_o)} -> {_deg(theta_d)} "
+        what = ("no usable pitch for" if math.isnan(pitch)
+                else f"pitch {_deg(pitch)} cannot regrasp")
+        raise RequestError(f"{what} {_deg(theta_o)} -> {_deg(theta_d)} "
                            f"within the arm's limits: {choice.text}", choice.reason)
     how = "chosen automatically: " if math.isnan(pitch) else ""
     return RegraspPlan(theta_o, theta_d, p.psi, how + choice.text, gain, impact, tolerance,
