@@ -176,7 +176,7 @@ def test_the_live_graph_survives_a_stream_of_bad_requests(client_node, tmp_path)
     try:
         bad = [(math.nan, 0.0, None), (1e300, -110.0, 130.0), (80.0, -110.0, math.inf),
                (80.0, 720.0, None), (-7.0, 7.0, 130.0), (80.0, 80.0, None),
-               (80.0, -110.0, -50.0), (0.0, 0.0, 0.0)]
+               (80.0, -110.0, -70.0), (0.0, 0.0, 0.0)]
         for theta_from, theta_to, pitch in bad:
             result = regrasp(client_node, theta_from, theta_to, pitch)
             assert not result["success"] and result["message"], result

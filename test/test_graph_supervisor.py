@@ -147,9 +147,10 @@ def test_the_supervisor_refuses_a_bad_value_at_run_time(client_node, supervisor,
     ((math.nan, -110.0, 130.0), {Reason.BAD_REQUEST}),
     ((80.0, 400.0, 130.0), {Reason.BAD_REQUEST}),
     ((80.0, 80.0, None), {Reason.NOTHING_TO_REGRASP}),
-    # The swing's excursion does not fit the arm: TRAVEL once pitch.py names its check,
-    # the rollout stage before.
-    ((80.0, -110.0, -50.0), {Reason.TRAVEL, Reason.ROLLOUT_FAILS}),
+    # An analytic check of the planner: (26) fails at pitch -70 deg. (Pitch -50 deg, once
+    # refused for travel, fits since the limit-aware law of issue 12; the rollout-stage
+    # refusal ARM_LIMIT is tested in the library, test_arm_limits.)
+    ((80.0, -110.0, -70.0), {Reason.SAME_SIDE}),
 ])
 def test_refusals_carry_their_code(client_node, cell, supervisor, case, reasons) -> None:
     goals = len(cell.seen.goals)
