@@ -82,14 +82,20 @@ def shipped_values(package: str, file: str) -> dict[str, Any]:
     return cached[1]
 
 
-def shipped(file: str, prefix: str = "") -> Any:
+def shipped(file: str, prefix: str = "",
+            borrowed: dict[str, tuple[str, str, str]] | None = None) -> Any:
     """Class decorator (under ``@dataclass``): each field without a default takes it from
     ``prefix + field`` of the package's shipped parameter ``file``, read when an instance
     is made (so ``Cls()`` is the shipped configuration, and an edited file is seen).
 
+    ``borrowed`` maps a field to ``(package, file, key)`` of *another* package's shipped
+    file: a parameter of this class whose default is, by definition, the same number as
+    that one (e.g. the controller's model of the simulator's gripper), written once there.
+
     The value is converted and checked as a node's would be (a wrong type, or a key missing
     from the file, is a :class:`ConfigError` naming the file and key).
     """
+    borrowed = borrowed or {}
 
     def decorate(cls: type[T]) -> type[T]:
         package = cls.__module__.split(".")[0]
@@ -98,9 +104,10 @@ def shipped(file: str, prefix: str = "") -> Any:
             if not isinstance(f, dataclasses.Field):
                 continue
             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                f.default_factory = _ShippedDefault(package, file, prefix + name, f)
-                f.metadata = MappingProxyType({**f.metadata,
-                                               "shipped": (package, file, prefix + name)})
+                home = borrowed.get(name, (package, file, prefix + name))
+                f.default_factory = _ShippedDefault(*home, f)
+                f.metadata = MappingProxyType({**f.metadata, "shipped": home,
+                                               "borrowed": name in borrowed})
         return cls
 
     return decorate
