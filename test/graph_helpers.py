@@ -11,21 +11,23 @@ from graph import Graph  # scripts/lib, on sys.path via conftest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 
-from swingup_bringup.nodes import arm_profiles, friction_profiles
+from swingup_bringup.nodes import arm_profiles, friction_profiles, gripper_profiles
 from swingup_supervisor.regrasp_client import as_dict, build_request, call
 
 
 def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
                 env: dict | None = None, bag_dir: Path | None = None,
-                ideal_arm: bool = False) -> Graph:
+                ideal_arm: bool = False, ideal_gripper: bool = False) -> Graph:
     """The graph without the recorder. One graph per domain at a time: two would talk.
     ``record``: the supervisor asks a recorder for episode bags, under ``bag_dir`` (the
     test's, never the checkout's ``bags/``). ``ideal_arm``: the node table's ideal_arm
-    profile (no URDF limits in the simulator, the controller's unlimited law)."""
+    profile (no URDF limits in the simulator, the controller's unlimited law);
+    ``ideal_gripper``: its ideal_gripper profile (the paper's instant gripper force)."""
     graph = Graph(log_dir=log_dir, env=env or ros_env())
     try:
-        # The node table's friction_off and ideal_arm profiles, or none.
-        profiles = (*friction_profiles(friction), *arm_profiles(ideal_arm))
+        # The node table's friction_off, ideal_arm and ideal_gripper profiles, or none.
+        profiles = (*friction_profiles(friction), *arm_profiles(ideal_arm),
+                    *gripper_profiles(ideal_gripper))
         graph.start("simulator", profiles=profiles)
         graph.start("controller", profiles=profiles)
         bags = [f"bag_dir:={bag_dir or log_dir / 'bags'}"]

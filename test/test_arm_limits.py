@@ -148,8 +148,9 @@ def test_saturated_law_never_exceeds_the_speed_cap_and_keeps_room_to_stop(
 
 def test_without_limits_the_law_is_todays() -> None:
     """arm_limits none: the paper's case 1 catches at ~0.33 s, as before (an arm line in the
-    goal changes nothing)."""
-    cfg = dataclasses.replace(ControllerConfig(), arm_limits="none")
+    goal changes nothing). On the paper's gripper, as the paper's timing is."""
+    cfg = dataclasses.replace(ControllerConfig(), arm_limits="none", gripper_tau_s=0.0,
+                              gripper_delay_s=0.0)
     a = pitch.rollout(math.radians(80), math.radians(-110), PSI, BAR, cfg)
     b = pitch.limited_rollout(math.radians(80), math.radians(-110), PSI, BAR, cfg, SPEC, 0.93)
     assert a.phase == b.phase == Phase.DONE
@@ -170,8 +171,11 @@ def test_planner_places_the_paper_cases_within_the_limits() -> None:
 
 def test_planner_refuses_what_the_limited_arm_cannot_do_naming_the_joint() -> None:
     """At 20 % of the speed limits the paper's case cannot pump its energy in time at
-    pitch 130 deg: ARM_LIMIT, with what the ideal-arm law would need, joint named."""
-    cfg = dataclasses.replace(ControllerConfig(), speed_margin=0.2)
+    pitch 130 deg: ARM_LIMIT, with what the ideal-arm law would need, joint named. On the
+    paper's gripper: through the default one the ideal-arm law's swing does not fit the
+    travel at all, and the refusal is ROLLOUT_FAILS without the factor (issue 13)."""
+    cfg = dataclasses.replace(ControllerConfig(), speed_margin=0.2, gripper_tau_s=0.0,
+                              gripper_delay_s=0.0)
     with pytest.raises(RequestError) as err:
         plan(math.radians(80), math.radians(-110), PSI, NAN, NAN, NAN, NAN, BAR, cfg, arm=SPEC)
     assert err.value.reason == Reason.ARM_LIMIT

@@ -27,7 +27,10 @@ from swingup_core.bar import BarParams, energy, goal_energy, wrap
 from swingup_sim.simulator import SimConfig, Simulator
 
 BAR = BarParams()
-CFG = ControllerConfig()
+# The paper's gripper (its force changes at once) on both sides, as its ideal arm below:
+# these are the paper's cases under the paper's assumptions (the gripper as an actuator,
+# the default, is test_ctrl_grip_ahead's).
+CFG = dataclasses.replace(ControllerConfig(), gripper_tau_s=0.0, gripper_delay_s=0.0)
 PAPER = dataclasses.replace(CFG, law="paper")
 D = math.radians
 PSI = D(130)
@@ -45,7 +48,7 @@ def _sim(friction: bool, start_end: int) -> Simulator:
     # The paper's ideal arm (limits none): these are the paper's cases on the paper's law,
     # which needs 3.1x the UR5 elbow's speed limit (the default limits urdf would stop it).
     return Simulator(BAR, SimConfig(friction_enabled=friction, auto_pivot=False, pivot_x=x,
-                                    pivot_z=z, limits="none"))
+                                    pivot_z=z, limits="none", gripper="ideal"))
 
 
 def _run(case, friction: bool, cfg: ControllerConfig, observer=None):

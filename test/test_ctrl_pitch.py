@@ -54,16 +54,20 @@ def test_goal_in_the_stick_band_is_refused():
 
 
 def test_reach_is_checked_in_the_model():
-    """The paper's case needs ~0.7 m of pivot travel, more than the UR5 has either way."""
-    ok, reason, code = check_pitch(D(80), D(-110), D(130), BAR, CFG)
+    """The paper's case needs ~0.7 m of pivot travel, more than the UR5 has either way.
+
+    On the paper's gripper (no lag, no delay): through the default gripper the grip planned
+    ahead drags a little more and the swing travels to the reach itself (0.735 m)."""
+    cfg = dataclasses.replace(CFG, gripper_tau_s=0.0, gripper_delay_s=0.0)
+    ok, reason, code = check_pitch(D(80), D(-110), D(130), BAR, cfg)
     assert not ok and "exceeds the reach" in reason and code == Reason.TRAVEL
-    wide = dataclasses.replace(CFG, reach_limit_m=2.0)
+    wide = dataclasses.replace(cfg, reach_limit_m=2.0)
     ok, reason, code = check_pitch(D(80), D(-110), D(130), BAR, wide)
     assert ok and "model: catch at" in reason
     # started at the +x end of the UR5's range (0.74 m of travel toward -x): it fits
-    ok, reason, code = check_pitch(D(80), D(-110), D(130), BAR, CFG, reach=(-0.735, 0.005))
+    ok, reason, code = check_pitch(D(80), D(-110), D(130), BAR, cfg, reach=(-0.735, 0.005))
     assert ok, reason
-    ok, reason, code = check_pitch(D(80), D(-110), D(130), BAR, CFG, reach=(-0.005, 0.735))
+    ok, reason, code = check_pitch(D(80), D(-110), D(130), BAR, cfg, reach=(-0.005, 0.735))
     assert not ok and "exceeds the reach" in reason
 
 

@@ -65,11 +65,24 @@ def test_full_sequence_in_order():
 
 
 def test_impact_lasts_delta_t():
-    ctl, plant = _armed()
+    """Line 5 on the paper's gripper: Delta t from the first step."""
+    ctl, plant = _armed(dataclasses.replace(CFG, gripper_tau_s=0.0, gripper_delay_s=0.0))
     phases = _drive(ctl, plant, 40)
     n_impact = phases.count(Phase.IMPACT)
     assert n_impact == round(CFG.impact_duration_s / CFG.control_period_s)
     assert phases[n_impact] == Phase.SWING
+
+
+def test_impact_lasts_delta_t_after_the_lagging_jaws_let_go():
+    """Through the gripper's delay and lag the jaws open late from the reset's clamp:
+    Delta t counts from the step the modelled force falls below the impact's hold force."""
+    ctl, plant = _armed()
+    assert ctl.gripper.active
+    phases = _drive(ctl, plant, 80)
+    n_impact = phases.count(Phase.IMPACT)
+    delta_t = round(CFG.impact_duration_s / CFG.control_period_s)
+    assert delta_t + ctl.gripper.delay_steps < n_impact < 3 * delta_t
+    assert phases[n_impact] == Phase.SWING and phases[:n_impact] == [Phase.IMPACT] * n_impact
 
 
 def test_waits_for_its_episode():

@@ -1,7 +1,10 @@
 """Friction off (the paper's eq. 15 assumption) over the ROS graph: the paper's timing.
 
 On the paper's ideal arm too (the ideal_arm profile): its 0.33 s catch needs 3.1x the UR5
-elbow's speed limit, which the simulator enforces by default (issue 12)."""
+elbow's speed limit, which the simulator enforces by default (issue 12). And on the paper's
+gripper (the ideal_gripper profile), the paper's timing being the paper's: through the
+default gripper's lag the ideal-arm law's first case needs more than the arm's 0.745 m of
+travel and the planner refuses it (issue 13, measured headless with friction on)."""
 
 from __future__ import annotations
 
@@ -14,7 +17,7 @@ pytestmark = pytest.mark.ros
 @pytest.fixture(scope="module")
 def frictionless_graph(tmp_path_factory):
     graph = start_graph(tmp_path_factory.mktemp("graph_frictionless"), friction=False,
-                        ideal_arm=True)
+                        ideal_arm=True, ideal_gripper=True)
     yield graph
     graph.stop()
 

@@ -97,8 +97,30 @@ def test_no_parameter_dataclass_holds_a_default_of_its_own() -> None:
         for f in dataclasses.fields(cls):
             assert f.default is dataclasses.MISSING, f"{cls.__name__}.{f.name} = {f.default!r}"
             package, file, key = f.metadata["shipped"]
-            assert key == prefix + f.name
+            if f.metadata["borrowed"]:  # another package's number, written once there
+                assert key != prefix + f.name and key.endswith(f.name)
+            else:
+                assert key == prefix + f.name
             assert file in table.CONFIG_OWNER and table.CONFIG_OWNER[file] == package
+
+
+def test_the_controllers_gripper_defaults_are_the_simulators_written_once(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """controller.gripper_tau_s / gripper_delay_s default to sim.gripper_tau_s /
+    sim.gripper_delay_s: one edit of sim.yaml changes both sides, controller.yaml has none."""
+    assert "gripper_tau_s" not in (ROOT / "config" / "controller.yaml").read_text()
+    target = tmp_path / "config"
+    shutil.copytree(ROOT / "config", target)
+    text = (target / "sim.yaml").read_text()
+    for old, new in (("gripper_tau_s: 0.01 ", "gripper_tau_s: 0.025 "),
+                     ("gripper_delay_s: 0.004 ", "gripper_delay_s: 0.006 ")):
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    (target / "sim.yaml").write_text(text)
+    monkeypatch.setenv(CONFIG_ENV, str(target))
+    sim, ctrl = SimConfig(), ControllerConfig()
+    assert (sim.gripper_tau_s, sim.gripper_delay_s) == (0.025, 0.006)
+    assert (ctrl.gripper_tau_s, ctrl.gripper_delay_s) == (0.025, 0.006)
 
 
 def test_one_edit_of_a_file_changes_the_dataclass_default(tmp_path: Path,
@@ -219,10 +241,12 @@ def _stub_launch(monkeypatch: pytest.MonkeyPatch) -> None:
         monkeypatch.setitem(sys.modules, name, module)
 
 
-@pytest.mark.parametrize(("friction", "ideal_arm"), [("true", "false"), ("false", "false"),
-                                                     ("true", "true")])
+@pytest.mark.parametrize(("friction", "ideal_arm", "ideal_gripper"),
+                         [("true", "false", "false"), ("false", "false", "false"),
+                          ("true", "true", "false"), ("true", "false", "true")])
 def test_the_launch_file_builds_the_table_with_stub_launch(
-        friction: str, ideal_arm: str, monkeypatch: pytest.MonkeyPatch) -> None:
+        friction: str, ideal_arm: str, ideal_gripper: str,
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """With stub launch modules (no launch wheels here): not ``ros2 launch`` itself."""
     _stub_launch(monkeypatch)
     path = ROOT / "src" / "swingup_bringup" / "launch" / "swingup.launch.py"
@@ -232,8 +256,9 @@ def test_the_launch_file_builds_the_table_with_stub_launch(
     description = launch_file.generate_launch_description()
     *arguments, opaque = description.args[0]
     defaults = {a.args[0]: a.kwargs["default_value"] for a in arguments}
-    assert defaults == {"friction": "true", "ideal_arm": "false"}
-    started = opaque.kwargs["function"]({"friction": friction, "ideal_arm": ideal_arm})
+    assert defaults == {"friction": "true", "ideal_arm": "false", "ideal_gripper": "false"}
+    started = opaque.kwargs["function"]({"friction": friction, "ideal_arm": ideal_arm,
+                                         "ideal_gripper": ideal_gripper})
     assert [n.kwargs["name"] for n in started] == list(NODES)
     for node, (name, spec_) in zip(started, NODES.items(), strict=True):
         assert (node.kwargs["package"], node.kwargs["executable"]) == (spec_.package,
@@ -242,7 +267,8 @@ def test_the_launch_file_builds_the_table_with_stub_launch(
         assert files == [f"/opt/share/{table.CONFIG_OWNER[f]}/config/{f}" for f in spec_.files]
         extra = [p for p in node.kwargs["parameters"] if isinstance(p, dict)]
         want = table.overrides(name, (*table.friction_profiles(friction),
-                                      *table.arm_profiles(ideal_arm)))
+                                      *table.arm_profiles(ideal_arm),
+                                      *table.gripper_profiles(ideal_gripper)))
         assert extra == ([want] if want else [])
     by_name = {n.kwargs["name"]: n.kwargs["parameters"] for n in started}
     if friction == "false":
@@ -250,6 +276,10 @@ def test_the_launch_file_builds_the_table_with_stub_launch(
         assert by_name["controller"][-1] == {"controller.law": "paper"}
     if ideal_arm == "true":
         assert by_name["simulator"][-1] == {"sim.limits": "none"}
+    if ideal_gripper == "true":
+        assert by_name["simulator"][-1] == {"sim.gripper": "ideal"}
+        assert by_name["controller"][-1] == {"controller.gripper_tau_s": 0.0,
+                                             "controller.gripper_delay_s": 0.0}
 
 
 def test_the_node_scripts_say_the_parameter_names_the_nodes_take() -> None:
@@ -511,9 +541,11 @@ def test_the_readme_gives_the_measured_limit_ratios(monkeypatch):
 
     # The README's figures are the ideal arm's: the paper's law (arm_limits: none) on the
     # unlimited simulator (sim.limits: none), the --ideal-arm profile.
-    ideal = dataclasses.replace(ControllerConfig(), arm_limits="none")
+    # And the paper's gripper (--ideal-gripper): its force changes at once.
+    ideal = dataclasses.replace(ControllerConfig(), arm_limits="none", gripper_tau_s=0.0,
+                                gripper_delay_s=0.0)
     row = run_regrasp(math.radians(80), math.radians(-110), pitch=math.radians(130),
-                      sim_cfg=SimConfig(limits="none"), ctrl_cfg=ideal)
+                      sim_cfg=SimConfig(limits="none", gripper="ideal"), ctrl_cfg=ideal)
     assert row["outcome"] == "success"
     effort = seen[-1].peak_torque[0] / seen[-1].effort_limit[0]  # shoulder
     speed = seen[-1].peak_velocity[1] / seen[-1].velocity_limit[1]  # elbow

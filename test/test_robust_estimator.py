@@ -32,8 +32,9 @@ def _command(k: int) -> tuple[float, float]:
 
 
 def _swing(steps: int, imperfections: Imperfections | None = None):
-    """(measured states, true states, commands) of a free swing of the paper's case 1."""
-    sim = Simulator(BAR, SimConfig())
+    """(measured states, true states, commands) of a free swing of the paper's case 1, on
+    the paper's gripper (the commands here are the forces the jaws press)."""
+    sim = Simulator(BAR, SimConfig(gripper="ideal"))
     plant = ImperfectPlant(sim, imperfections) if imperfections else sim
     plant.reset(D(80), D(130), D(-110))
     measured, true, commands = [plant.state], [sim.state], []
@@ -151,13 +152,18 @@ def test_clean_regrasps_succeed_behind_the_estimator():
 
 def test_the_estimator_rescues_a_noisy_rate_and_a_late_sensor():
     """Where the measured state alone fails (noisy theta_dot; 5 ms latency), the EKF (told
-    the sensor's specification, headless.calibrated) succeeds."""
+    the sensor's specification, headless.calibrated) succeeds. On the paper's gripper, where
+    these figures were measured (through the default gripper the bare controller with the
+    grip planned ahead no longer fails both)."""
     from swingup_studies.headless import calibrated
 
+    sim = SimConfig(gripper="ideal")
+    paper = dataclasses.replace(CFG, gripper_tau_s=0.0, gripper_delay_s=0.0)
     for imp in (Imperfections(theta_dot_noise_std=1.0, seed=1),
                 Imperfections(latency_s=5e-3)):
-        bare = run_regrasp(D(80), D(-110), D(130), imperfections=imp, estimator=False)
-        ekf = run_regrasp(D(80), D(-110), D(130), imperfections=imp,
-                          ctrl_cfg=calibrated(CFG, imp), estimator=True)
+        bare = run_regrasp(D(80), D(-110), D(130), sim_cfg=sim, ctrl_cfg=paper,
+                           imperfections=imp, estimator=False)
+        ekf = run_regrasp(D(80), D(-110), D(130), sim_cfg=sim, imperfections=imp,
+                          ctrl_cfg=calibrated(paper, imp), estimator=True)
         assert bare["outcome"] == "failed", bare
         assert ekf["outcome"] == "success", ekf

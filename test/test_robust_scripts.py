@@ -27,7 +27,6 @@ from swingup_controller.outcome import Reason
 from swingup_core.arm import ARM_JOINTS
 from swingup_core.bar import BarParams
 from swingup_sim.config import SimConfig
-from swingup_sim.imperfections import Imperfections
 from swingup_sim.simulator import Simulator
 from swingup_studies import headless, sweep
 from swingup_studies.headless import FIELDS, KINDS, LABELS, OUTCOMES, run_regrasp
@@ -39,9 +38,15 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def test_the_sweeps_worker_on_a_mini_grid():
-    """A success, a rejection (nothing to regrasp) and a failure (a late gripper) as rows."""
+    """A success, a rejection (nothing to regrasp) and a failure (a late gripper) as rows.
+
+    The failure: the default (lagging) gripper under a controller that plans for the
+    paper's instant one (issue 13; the grip planned ahead now rides out the 20 ms force
+    delay this test used to add, and ends short of the goal instead of slipping)."""
+    paper_gripper = dataclasses.replace(ControllerConfig(), gripper_tau_s=0.0,
+                                        gripper_delay_s=0.0)
     rows = [sweep.run_pair((80.0, -110.0, "none")), sweep.run_pair((40.0, 40.0, "none")),
-            run_regrasp(D(80), D(-110), imperfections=Imperfections(force_delay_s=0.02))]
+            run_regrasp(D(80), D(-110), ctrl_cfg=paper_gripper)]
     assert [r["outcome"] for r in rows] == ["success", "rejected", "failed"]
     for row in rows:
         assert set(row) == set(FIELDS)
@@ -170,8 +175,9 @@ def test_a_quick_robustness_run_writes_its_csvs_and_png(tmp_path):
         ("mass", 1, "ekf"): 0.0,
         ("torque_limit", 0, "none"): 1.0,
         ("torque_limit", 0, "ekf"): 1.0,
-        ("torque_limit", 1, "none"): 0.0,
-        ("torque_limit", 1, "ekf"): 0.0,
+        # through the default gripper (issue 13) one of the two runs of this level holds
+        ("torque_limit", 1, "none"): 0.5,
+        ("torque_limit", 1, "ekf"): 0.5,
     }
     limits = _rows(tmp_path / "robustness_thresholds.csv")
     assert len(limits) == 6 and all(r["summary"] for r in limits)

@@ -32,9 +32,10 @@ PITCH = math.radians(130.0)
 def _sim(friction: bool = True, physical: bool = True) -> Simulator:
     """The ideal arm (``limits: none``): these tests check the model against eq. (3) and
     the arm's tracking of 25-100 m/s^2 profiles, which the UR5's own limits (the default,
-    test_sim_limits.py) would saturate or stop."""
+    test_sim_limits.py) would saturate or stop. And the paper's instant gripper (``gripper:
+    ideal``): the forces here are the model's inputs (the actuator is test_sim_gripper's)."""
     return Simulator(BAR, SimConfig(friction_enabled=friction, physical_reaction=physical,
-                                    limits="none"))
+                                    limits="none", gripper="ideal"))
 
 
 def _energy(phi: float, phi_dot: float) -> float:

@@ -122,7 +122,7 @@ class _AbaSpy:
 
 @functools.cache
 def _checked_sim() -> _CheckedSimulator:
-    sim = _CheckedSimulator(BAR, SimConfig())
+    sim = _CheckedSimulator(BAR, SimConfig(gripper="ideal"))
     sim.substep_products = []
     return sim
 
@@ -196,7 +196,7 @@ HOLD_CASES = [(80.0, 130.0), (-80.0, 130.0), (30.0, -100.0), (-150.0, 20.0)]
 @pytest.mark.parametrize(("theta_deg", "pitch_deg"), HOLD_CASES)
 def test_holding_force_threshold_under_gravity(theta_deg: float, pitch_deg: float) -> None:
     theta, pitch = math.radians(theta_deg), math.radians(pitch_deg)
-    sim = Simulator(BAR, SimConfig())
+    sim = Simulator(BAR, SimConfig(gripper="ideal"))  # the force is the model's input
     tau_t = drive_torque(BAR, theta + pitch, 0.0)
     threshold = abs(tau_t) / (2.0 * BAR.gamma)
     for force in (threshold, 1.01 * threshold, 2.0 * threshold):
@@ -220,7 +220,7 @@ def test_holding_force_threshold_under_gravity(theta_deg: float, pitch_deg: floa
 
 def test_friction_off_removes_only_the_drag() -> None:
     """friction_enabled=False: a slipping bar feels no torque, but the clamp still holds."""
-    sim = Simulator(BAR, SimConfig(friction_enabled=False))
+    sim = Simulator(BAR, SimConfig(friction_enabled=False, gripper="ideal"))
     sim.reset(math.radians(80.0), math.radians(130.0))
     state = sim.step(0.0, 0.5)  # far below the hold force: it slips, and freely
     assert state.contact == Contact.SLIP and state.friction_torque == 0.0

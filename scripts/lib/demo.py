@@ -21,7 +21,7 @@ from pathlib import Path
 import rclpy
 from graph import Graph
 
-from swingup_bringup.nodes import arm_profiles, friction_profiles
+from swingup_bringup.nodes import arm_profiles, friction_profiles, gripper_profiles
 from swingup_supervisor.regrasp_client import as_dict, build_request, call, describe
 from swingup_supervisor.service_call import CallError
 
@@ -48,6 +48,11 @@ def parser() -> argparse.ArgumentParser:
                         "none) and the controller runs the law and planner that ignore them "
                         "(controller.arm_limits none); the paper's case then catches at "
                         "~0.33 s. Default: the UR5 with its limits")
+    p.add_argument("--ideal-gripper", action="store_true",
+                   help="the paper's gripper: its force changes at once (sim.gripper ideal) "
+                        "and the controller plans for no lag or delay "
+                        "(controller.gripper_tau_s 0, controller.gripper_delay_s 0). Default: "
+                        "the gripper as an actuator (config/sim.yaml sim.gripper_*)")
     p.add_argument("--json", action="store_true",
                    help="last line: one JSON object with the result")
     return p
@@ -69,8 +74,10 @@ def _raise_interrupt(_sig: int, _frame: object) -> None:
 def start_graph(graph: Graph, args: argparse.Namespace) -> None:
     # --friction off is the node table's friction_off profile (as the launch file's
     # friction:=false): no kinetic friction in the simulator and the paper's bare law;
-    # --ideal-arm its ideal_arm profile (ideal_arm:=true): no URDF limits on either side.
-    profiles = (*friction_profiles(args.friction), *arm_profiles(args.ideal_arm))
+    # --ideal-arm its ideal_arm profile (ideal_arm:=true): no URDF limits on either side;
+    # --ideal-gripper its ideal_gripper profile (ideal_gripper:=true): the instant force.
+    profiles = (*friction_profiles(args.friction), *arm_profiles(args.ideal_arm),
+                *gripper_profiles(args.ideal_gripper))
     graph.start("simulator", profiles=profiles)
     graph.start("controller", profiles=profiles)
     if not args.no_bag:
@@ -86,8 +93,9 @@ def run(args: argparse.Namespace) -> int:
     logs = Path(tempfile.mkdtemp(prefix="swingup-demo-"))
     pitch_text = "automatic" if pitch is None else f"{pitch:g} deg"
     arm = "the ideal arm (no limits)" if args.ideal_arm else "the UR5 with its URDF limits"
+    gripper = "the ideal gripper" if args.ideal_gripper else "the gripper with its lag"
     print(f"demo: regrasp {theta_from:g} deg -> {theta_to:g} deg, pitch {pitch_text}, "
-          f"friction {args.friction}, {arm}; node logs in {logs}", flush=True)
+          f"friction {args.friction}, {arm}, {gripper}; node logs in {logs}", flush=True)
     graph = Graph(log_dir=logs)
     result = None
     try:

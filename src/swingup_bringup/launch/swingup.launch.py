@@ -1,5 +1,5 @@
 """The whole graph on a full ROS 2 Jazzy install: ``ros2 launch swingup_bringup
-swingup.launch.py [friction:=false] [ideal_arm:=true]``.
+swingup.launch.py [friction:=false] [ideal_arm:=true] [ideal_gripper:=true]``.
 
 Every node, its package, executable and parameter files come from the one table,
 ``swingup_bringup.nodes`` (which ``scripts/demo`` and ``scripts/<node>`` read too, through
@@ -8,7 +8,10 @@ scripts/lib/graph.py); each file comes from the share directory of the package t
 friction *and* the controller on the paper's bare law, as ``scripts/demo --friction off``.
 ``ideal_arm:=true`` is its ``ideal_arm`` profile: the paper's ideal arm, no URDF limits in
 the simulator (``sim.limits: none``) *and* the controller's law and planner that ignore them
-(``controller.arm_limits: none``), as ``scripts/demo --ideal-arm``.
+(``controller.arm_limits: none``), as ``scripts/demo --ideal-arm``. ``ideal_gripper:=true``
+is its ``ideal_gripper`` profile: the paper's instant gripper force in the simulator
+(``sim.gripper: ideal``) *and* a controller that plans for no lag and no delay, as
+``scripts/demo --ideal-gripper``.
 """
 
 from pathlib import Path
@@ -24,6 +27,7 @@ from swingup_bringup.nodes import (
     NODES,
     arm_profiles,
     friction_profiles,
+    gripper_profiles,
     overrides,
 )
 
@@ -34,7 +38,8 @@ def _config(file: str) -> str:
 
 def _nodes(context, *_args, **_kwargs) -> list:
     profiles = (*friction_profiles(LaunchConfiguration("friction").perform(context)),
-                *arm_profiles(LaunchConfiguration("ideal_arm").perform(context)))
+                *arm_profiles(LaunchConfiguration("ideal_arm").perform(context)),
+                *gripper_profiles(LaunchConfiguration("ideal_gripper").perform(context)))
     actions = []
     for name, spec in NODES.items():
         parameters: list = [_config(f) for f in spec.files]
@@ -56,5 +61,9 @@ def generate_launch_description() -> LaunchDescription:
                                           "in the simulator (sim.limits none) and the "
                                           "controller's unlimited law and planner "
                                           "(controller.arm_limits none)"),
+        DeclareLaunchArgument("ideal_gripper", default_value="false",
+                              description="true: the paper's instant gripper force in the "
+                                          "simulator (sim.gripper ideal) and a controller "
+                                          "that plans for no gripper lag or delay"),
         OpaqueFunction(function=_nodes),
     ])

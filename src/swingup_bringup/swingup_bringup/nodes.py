@@ -5,7 +5,8 @@ Pure Python (no launch, no rclpy): ``launch/swingup.launch.py`` turns it into la
 ``scripts/lib/graph.py`` into command lines (parameter files from the checkout's
 ``config/``). Both apply the same profiles, so ``ros2 launch ... friction:=false``,
 ``scripts/demo --friction off`` and the tests' frictionless graph mean the same thing, and
-``ros2 launch ... ideal_arm:=true`` and ``scripts/demo --ideal-arm`` too.
+``ros2 launch ... ideal_arm:=true`` and ``scripts/demo --ideal-arm`` too, and
+``ideal_gripper:=true`` and ``scripts/demo --ideal-gripper``.
 
 A node started with no parameter file at all runs on the same values (every parameter is
 declared with its default from the shipped file, ``swingup_core.params.shipped``); the files
@@ -64,6 +65,13 @@ PROFILES: dict[str, dict[str, dict[str, Any]]] = {
         "simulator": {"sim.limits": "none"},
         "controller": {"controller.arm_limits": "none"},
     },
+    # The paper's gripper (its force changes at once) on both sides: the simulator's
+    # gripper is an ideal force source, and the controller plans for none (no lag, no
+    # delay: line 9's eq. 11 force and line 11's clamp at the goal, as printed).
+    "ideal_gripper": {
+        "simulator": {"sim.gripper": "ideal"},
+        "controller": {"controller.gripper_tau_s": 0.0, "controller.gripper_delay_s": 0.0},
+    },
 }
 
 
@@ -90,15 +98,26 @@ def friction_profiles(friction: bool | str) -> tuple[str, ...]:
     raise ValueError(f"friction must be true or false, got {friction!r}")
 
 
-def arm_profiles(ideal_arm: bool | str) -> tuple[str, ...]:
-    """The profiles of the launch file's ``ideal_arm`` argument (``true``/``false``) and of
-    ``scripts/demo --ideal-arm``: ``ideal_arm`` or none (the UR5 with its URDF limits)."""
-    text = str(ideal_arm).strip().lower()
+def _switch(name: str, value: bool | str) -> tuple[str, ...]:
+    """The profile ``name`` if the launch argument (``true``/``false``) or flag is on."""
+    text = str(value).strip().lower()
     if text in ("false", "off", "0", ""):
         return ()
     if text in ("true", "on", "1"):
-        return ("ideal_arm",)
-    raise ValueError(f"ideal_arm must be true or false, got {ideal_arm!r}")
+        return (name,)
+    raise ValueError(f"{name} must be true or false, got {value!r}")
+
+
+def arm_profiles(ideal_arm: bool | str) -> tuple[str, ...]:
+    """The profiles of the launch file's ``ideal_arm`` argument (``true``/``false``) and of
+    ``scripts/demo --ideal-arm``: ``ideal_arm`` or none (the UR5 with its URDF limits)."""
+    return _switch("ideal_arm", ideal_arm)
+
+
+def gripper_profiles(ideal_gripper: bool | str) -> tuple[str, ...]:
+    """The profiles of the launch file's ``ideal_gripper`` argument and of ``scripts/demo
+    --ideal-gripper``: ``ideal_gripper`` or none (the gripper as an actuator)."""
+    return _switch("ideal_gripper", ideal_gripper)
 
 
 def ros_value(value: Any) -> str:

@@ -40,6 +40,7 @@ or ``arm_limits: none``, runs the ideal-arm law exactly as before.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -48,12 +49,20 @@ from typing import Any
 from swingup_controller import energy_law, grip
 from swingup_controller.config import ControllerConfig
 from swingup_controller.goal import distance_ahead, in_ellipse
+from swingup_controller.grip_ahead import (
+    ForceModel,
+    bleed_command,
+    look_ahead,
+    required_command,
+    window,
+)
 from swingup_controller.impact import impact_acceleration
 from swingup_controller.limits import ArmLimiter, envelope
 from swingup_controller.outcome import Reason
 from swingup_core.bar import (
     BarParams,
     angular_acceleration,
+    drive_torque,
     energy,
     goal_energy,
     sign,
@@ -143,6 +152,7 @@ class Record:
     # joint of the commands sent (empty without the limiter)
     predicted_speed_ratio: tuple[float, ...] = ()
     predicted_effort_ratio: tuple[float, ...] = ()
+    peak_swing_force: float = 0.0  # N per jaw, largest force commanded in IMPACT and SWING
 
 
 def _default(value: float | None, fallback: float) -> float:
@@ -169,11 +179,16 @@ class RegraspController:
         self._last_key: tuple[int, int] | None = None
         self._last_cmd = Command(0.0, 0.0, Phase.IDLE)
         self.limiter: ArmLimiter | None = None
+        #: The controller's model of its gripper (``grip_ahead``); inactive: the paper's.
+        self.gripper = ForceModel(cfg.gripper_tau_s, cfg.gripper_delay_s,
+                                  cfg.control_period_s, cfg.max_normal_force)
+        self._ahead: list[tuple[float, float, float, float]] = []
 
     def _reset_episode_state(self) -> None:
         self._started = False
         self._start_step = -1
         self._t_start = math.nan
+        self._t_impact = math.nan
         self._t_catch = math.nan
         self._last_step = -1
         self._last_t = math.nan
@@ -185,6 +200,8 @@ class RegraspController:
         self._clamp_force = self.cfg.max_normal_force
         self._last_velocity = math.nan  # m/s, the pivot's, in the state answered last
         self._reach = math.inf  # |a| the arm realised when it fell short of the command
+        self._ahead = []
+        self._phi_d = self._e_goal = math.nan
 
     # -- commands from outside -----------------------------------------------------------
 
@@ -340,8 +357,11 @@ class RegraspController:
         goal = self._goal
         assert goal is not None
         self._started = True
+        self.gripper.reset(self.cfg.max_normal_force)  # the plant's reset: held at the max
         self._start_step = int(state.step)
         self._t_start = float(state.t)
+        # The paper's gripper releases the bar at once: the impact starts now.
+        self._t_impact = math.nan if self.gripper.active else self._t_start
         self._last_step, self._last_t = int(state.step), float(state.t)
         if abs(wrap(state.psi - goal.pitch)) > PITCH_TOLERANCE:
             # No code of its own in RegraspOutcome: OTHER (nothing moved yet).
@@ -350,6 +370,7 @@ class RegraspController:
             return
         phi_d = wrap(goal.theta_goal + state.psi)
         self._impact_accel = impact_acceleration(self._impact, state.phi, phi_d)
+        self._phi_d, self._e_goal = phi_d, goal_energy(self.bar, phi_d)
 
     def _check_timeout(self, state: PlantState) -> None:
         # Half a period of slack: sim times are sums of periods, not exact multiples.
@@ -374,14 +395,25 @@ class RegraspController:
         return wrap(self._goal.theta_goal + state.psi)
 
     def _impact_step(self, state: PlantState) -> Command:
-        """Line 5: a(0) = delta g for Delta t, with the eq. (11) grip so the bar is released."""
+        """Line 5: a(0) = delta g for Delta t, with the eq. (11) grip so the bar is released.
+
+        Through a lagging gripper the jaws open late (from the reset's clamp): Delta t
+        counts from the step the modelled actual force has fallen below what holds the bar
+        against the impact (|tau_t| / 2 gamma, eq. 6), not from the first step, so the
+        impact acts on a released bar for its whole Delta t (a departure from line 5)."""
         if not self._started:
             return self._hold(state, Phase.IMPACT)
-        if state.t - self._t_start >= self.cfg.impact_duration_s - 0.5 * self.cfg.control_period_s:
+        if math.isnan(self._t_impact):
+            hold = abs(drive_torque(self.bar, state.phi, self._impact_accel)) / (
+                2.0 * self.bar.gamma)
+            if self.gripper.now <= hold:
+                self._t_impact = float(state.t)
+        if (state.t - self._t_impact
+                >= self.cfg.impact_duration_s - 0.5 * self.cfg.control_period_s):
             self.phase = Phase.SWING
             return self._swing_step(state)
-        a = self._limited(state, self._impact_accel, self._grip)
-        return self._swing_command(state, a, Phase.IMPACT)
+        a = self._limited(state, self._impact_accel, self._force_now())
+        return self._command(a, self._swing_grip(state, a), Phase.IMPACT)
 
     def _swing_step(self, state: PlantState) -> Command:
         """Lines 6-10: the energy law until the state enters the goal ellipse."""
@@ -396,18 +428,40 @@ class RegraspController:
             a = energy_law.swing_acceleration(
                 self.bar, self._gain, state.phi, state.phi_dot, e_goal, 0.0, False, 1.0,
                 self.cfg.accel_limit)
-            return self._swing_command(state, self._limited(state, a, self._grip), Phase.SWING)
-        return self._compensated_step(state, phi_d, e_goal)
+            a = self._limited(state, a, self._force_now())
+            force = self._swing_grip(state, a)
+        else:
+            a, force = self._compensated_step(state, phi_d, e_goal)
+        if self._ahead and self._catch_ahead(phi_d):
+            # Line 11 ahead of the gripper: the clamp lands as the bar reaches the goal.
+            return self._enter_catch(state, phi_d)
+        return self._command(a, force, Phase.SWING)
 
-    def _compensated_step(self, state: PlantState, phi_d: float, e_goal: float) -> Command:
-        """Eq. (18) aimed at E* with one-sided friction compensation and the bleed."""
+    def _compensated_step(self, state: PlantState, phi_d: float,
+                          e_goal: float) -> tuple[float, float]:
+        """Eq. (18) aimed at E* with one-sided friction compensation and the bleed: the
+        acceleration and the force."""
         cfg = self.cfg
         dist = distance_ahead(state.phi, state.phi_dot, phi_d)
         target = energy_law.target_energy(e_goal, self._bias, dist, cfg.bleed_window_rad)
         bleed = 0.0
+        model = self.gripper
         if dist <= cfg.bleed_window_rad:
             excess = energy(self.bar, state.phi, state.phi_dot) - e_goal
-            bleed = min(energy_law.bleed_force(excess, dist, self.bar.nu), cfg.max_normal_force)
+            bleed = (bleed_command(model, excess, dist, abs(state.phi_dot), self.bar.nu,
+                                   cfg.max_normal_force) if model.active else
+                     min(energy_law.bleed_force(excess, dist, self.bar.nu),
+                         cfg.max_normal_force))
+        if model.active:
+            # The friction to cancel is the jaws' actual force (grip_ahead), not the command.
+            actual = self.gripper.during()
+            a = energy_law.swing_acceleration(
+                self.bar, self._gain, state.phi, state.phi_dot, target,
+                max(0.0, actual - bleed), True, cfg.compensation_cos_min, cfg.accel_limit)
+            a = self._limited(state, a, actual)
+            self._grip = self._planned_force(state, a)
+            self._force = max(self._grip, bleed)
+            return a, self._force
         grip_force = self._grip
         for _ in range(2):  # the grip force depends on a, a on the force to compensate
             a = energy_law.swing_acceleration(
@@ -420,7 +474,7 @@ class RegraspController:
                 a = limited
                 grip_force = self._grip = self._swing_force(state, a, bleed, iterations=1)
         self._force = max(grip_force, bleed)
-        return self._command(a, self._force, Phase.SWING)
+        return a, self._force
 
     def _swing_force(self, state: PlantState, a: float, floor: float = 0.0,
                      iterations: int = 2) -> float:
@@ -448,9 +502,79 @@ class RegraspController:
                                cfg.grip_margin, force, cfg.max_normal_force, floor, 1)
         return max(force, end)
 
-    def _swing_command(self, state: PlantState, a: float, phase: Phase) -> Command:
-        self._grip = self._force = self._swing_force(state, a)
-        return self._command(a, self._force, phase)
+    def _swing_grip(self, state: PlantState, a: float) -> float:
+        """Line 9's force for acceleration ``a``: eq. (11) now (the paper's gripper), or
+        planned ahead of the gripper's lag and delay (``grip_ahead``)."""
+        force = (self._planned_force(state, a) if self.gripper.active
+                 else self._swing_force(state, a))
+        self._grip = self._force = force
+        return force
+
+    def _force_now(self) -> float:
+        """The force the jaws press in the coming period, as the controller knows it: the
+        last command (the paper's gripper) or its gripper model's."""
+        return self.gripper.during() if self.gripper.active else self._grip
+
+    def _planned_force(self, state: PlantState, a: float) -> float:
+        """The command that keeps the actual force above eq. (11) through the gripper's lag
+        and delay, for the controller's own coming accelerations (``grip_ahead``), N."""
+        cfg, model, lim = self.cfg, self.gripper, self.limiter
+        stride, samples, at_d = window(model)
+        force = model.during()
+        impact_left = (cfg.impact_duration_s - 0.5 * cfg.control_period_s
+                       - (state.t - self._t_impact)) if math.isfinite(self._t_impact) else math.inf
+
+        def accel(t: float, phi: float, phi_dot: float, x: float, v: float) -> float:
+            if t == 0.0:
+                return a
+            return self._predicted_accel(t < impact_left, phi, phi_dot, x, v, force)
+
+        rows = self._ahead = look_ahead(
+            self.bar, state.phi, state.phi_dot, lim.x if lim is not None else 0.0,
+            state.pivot_velocity, accel, force, stride * cfg.control_period_s, samples,
+            cfg.physical_slip, cfg.grip_margin, cfg.max_normal_force)
+        bounds = [row[3] for row in rows[at_d:]]
+        command = required_command(model, bounds, stride * cfg.control_period_s)
+        return min(command, cfg.max_normal_force)
+
+    def _predicted_accel(self, impact: bool, phi: float, phi_dot: float, x: float, v: float,
+                         force: float) -> float:
+        """The acceleration the controller would command in that state (the impact, or the
+        law of this regrasp), through the arm's limits at that pivot position, m/s^2."""
+        cfg = self.cfg
+        if impact and self.phase == Phase.IMPACT:
+            a = self._impact_accel
+        elif cfg.law == "paper":
+            a = energy_law.swing_acceleration(self.bar, self._gain, phi, phi_dot, self._e_goal,
+                                              0.0, False, 1.0, cfg.accel_limit)
+        else:
+            dist = distance_ahead(phi, phi_dot, self._phi_d)
+            target = energy_law.target_energy(self._e_goal, self._bias, dist,
+                                              cfg.bleed_window_rad)
+            a = energy_law.swing_acceleration(self.bar, self._gain, phi, phi_dot, target,
+                                              force, True, cfg.compensation_cos_min,
+                                              cfg.accel_limit)
+        lim = self.limiter
+        if lim is not None:
+            a = lim.project(a, x, v, phi, phi_dot, kinetic_torque(self.bar.nu, force, phi_dot))
+        return a
+
+    def _catch_ahead(self, phi_d: float) -> bool:
+        """The rolled-forward state enters the goal ellipse within the gripper's response
+        d + tau (between two samples: the segment's closest point)."""
+        cfg, model, rows = self.cfg, self.gripper, self._ahead
+        stride = window(model)[0]
+        lead = math.ceil((model.delay + model.tau) / (stride * cfg.control_period_s) - 1e-9)
+        w, eps2 = cfg.velocity_weight_s, self._tolerance * self._tolerance
+        for (p0, v0, _, _), (p1, v1, _, _) in itertools.pairwise(rows[:lead + 1]):
+            e0, de = wrap(p0 - phi_d), wrap(p1 - p0)
+            w0, dw = w * v0, w * (v1 - v0)
+            span = de * de + dw * dw
+            s = min(1.0, max(0.0, -(e0 * de + w0 * dw) / span)) if span > 0.0 else 0.0
+            e, ww = e0 + s * de, w0 + s * dw
+            if e * e + ww * ww <= eps2:
+                return True
+        return False
 
     def _enter_catch(self, state: PlantState, phi_d: float) -> Command:
         self.phase = Phase.CATCH
@@ -517,9 +641,13 @@ class RegraspController:
         a = grip.brake_acceleration(v, self._decel, self.cfg.control_period_s)
         if phase != Phase.IDLE and self._goal is not None and state.episode == self._goal.episode:
             a = self._limited(state, a, self._clamp_force)
+        self.gripper.commit(self._clamp_force)
         return Command(a, self._clamp_force, phase)
 
     def _command(self, a: float, force: float, phase: Phase) -> Command:
+        self.gripper.commit(force)
+        if phase in (Phase.IMPACT, Phase.SWING):
+            self.record.peak_swing_force = max(self.record.peak_swing_force, force)
         lim = self.limiter
         if lim is not None:
             self.record.predicted_speed_ratio = tuple(lim.peak_speed)

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import swingup_sim  # noqa: F401 -- the gripper defaults below live in its sim.yaml
 from swingup_core.params import (
     ConfigError,
     build,
@@ -32,10 +33,16 @@ SLIP_MODELS = ("physical", "paper")
 ARM_LIMITS = ("urdf", "none")
 #: ``estimator`` values: the measured state as is, or the EKF of ``estimator``.
 ESTIMATORS = ("none", "ekf")
+#: Fields whose default is the simulator's number, written once in sim.yaml: the
+#: controller's model of the gripper it commands (``grip_ahead``).
+_FROM_SIM = {
+    "gripper_tau_s": ("swingup_sim", "sim.yaml", "sim.gripper_tau_s"),
+    "gripper_delay_s": ("swingup_sim", "sim.yaml", "sim.gripper_delay_s"),
+}
 
 
 @dataclass(frozen=True)
-@shipped("controller.yaml", "controller.")
+@shipped("controller.yaml", "controller.", borrowed=_FROM_SIM)
 class ControllerConfig:
     """Gains, tolerances and limits of the swing-up regrasp controller (SI units, radians)."""
 
@@ -69,6 +76,12 @@ class ControllerConfig:
     clamp_margin: float = doc("factor on |tau_t|/gamma of the clamp force (line 11), 1")
     max_normal_force: float = doc(
         "largest per-jaw normal force commanded (the simulator clips at its own), N")
+    gripper_tau_s: float = doc(
+        "the gripper's force time constant the grip is planned ahead for (0 with no delay "
+        "either: the paper's instant force); default the simulator's sim.gripper_tau_s, s")
+    gripper_delay_s: float = doc(
+        "the gripper's transport delay the grip is planned ahead for (rounded up to whole "
+        "control periods); default the simulator's sim.gripper_delay_s, s")
     stick_velocity: float = doc("|theta_dot| below which the bar counts as stuck, rad/s")
     escape_tolerance: float = doc(
         "after the catch, |theta - theta_d| beyond which the clamp has lost the bar, rad")
@@ -113,7 +126,8 @@ class ControllerConfig:
             "reach_limit_m", "pitch_step_rad",
         )
         require_non_negative(self, "min_energy_gap", "energy_bias", "estimator_rate_std",
-                             "estimator_disturbance_std", "estimator_latency_s")
+                             "estimator_disturbance_std", "estimator_latency_s",
+                             "gripper_tau_s", "gripper_delay_s")
         require_positive(self, "estimator_theta_std", "estimator_accel_std")
         self._check_choices()
         self._check_ranges()

@@ -30,6 +30,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -150,8 +151,39 @@ class ArmLimiter:
         """``a`` projected onto the feasible interval at the present state (module doc).
 
         ``friction``: the jaws' torque on the slipping bar (N m, both jaws), None if held.
+        Records the predicted joint peaks and what bound the command (:meth:`project` does
+        not).
         """
-        x, dt = self.x, self.period
+        out, row, alpha, beta, bound = self._project(a, self.x, v, phi, phi_dot, friction)
+        if bound is not None:
+            if bound >= 0:
+                self.binding[bound] += 1
+            else:
+                self.speed_bound_steps += 1
+        # Predicted joint speeds (at the next step's velocity) and torques of the command.
+        dt = self.period
+        vn = v + out * dt
+        ps, pe, vl, el = self.peak_speed, self.peak_effort, self._vl, self._el
+        for i in range(3):
+            r = abs(row[i] * vn) / vl[i]
+            if r > ps[i]:
+                ps[i] = r
+            r = abs(alpha[i] * out + beta[i]) / el[i]
+            if r > pe[i]:
+                pe[i] = r
+        return out
+
+    def project(self, a: float, x: float, v: float, phi: float, phi_dot: float,
+                friction: float | None) -> float:
+        """:meth:`limit` at a pivot position ``x`` (m) of one's own, recording nothing: for
+        a look-ahead of the commands to come (``swingup_controller.grip_ahead``)."""
+        return self._project(a, x, v, phi, phi_dot, friction)[0]
+
+    def _project(self, a: float, x: float, v: float, phi: float, phi_dot: float,
+                 friction: float | None) -> tuple[float, Any, Any, Any, int | None]:
+        """The projected command, the Jacobian row and torque map used, and what bound it
+        (a joint's torque: its index; the speed or stop curve: -1; nothing: None)."""
+        dt = self.period
         xn = x + v * dt
         env = self.env
         row = env.row(x)
@@ -169,24 +201,15 @@ class ArmLimiter:
         # Both bounds if they meet; else the speed first (module doc).
         out = (min(max(a, lo), hi) if lo <= hi
                else min(max(min(max(a, lo_t), hi_t), lo_v), hi_v))
+        bound = None
         if out != a:
             if out == hi_t and a > hi_t and j_hi >= 0:
-                self.binding[j_hi] += 1
+                bound = j_hi
             elif out == lo_t and a < lo_t and j_lo >= 0:
-                self.binding[j_lo] += 1
+                bound = j_lo
             else:
-                self.speed_bound_steps += 1
-        # Predicted joint speeds (at the next step's velocity) and torques of the command.
-        vn = v + out * dt
-        ps, pe, el = self.peak_speed, self.peak_effort, self._el
-        for i in range(3):
-            r = abs(row[i] * vn) / vl[i]
-            if r > ps[i]:
-                ps[i] = r
-            r = abs(alpha[i] * out + beta[i]) / el[i]
-            if r > pe[i]:
-                pe[i] = r
-        return out
+                bound = -1
+        return out, row, alpha, beta, bound
 
 
 __all__ = ["COAST_S", "ArmLimiter", "ArmSpec", "envelope"]

@@ -169,6 +169,13 @@ def default_reach(cfg: ControllerConfig) -> Reach:
     return -cfg.reach_limit_m, cfg.reach_limit_m
 
 
+
+def model_plant(bar: BarParams, cfg: ControllerConfig, friction: bool) -> ModelPlant:
+    """The planner's fast model, with the controller's model of its gripper."""
+    return ModelPlant(bar, friction=friction, period=cfg.control_period_s,
+                      gripper_tau=cfg.gripper_tau_s, gripper_delay=cfg.gripper_delay_s,
+                      reset_force=cfg.max_normal_force)
+
 def rollout(theta_o: float, theta_d: float, psi: float, bar: BarParams,
             cfg: ControllerConfig, reach: Reach = (-math.inf, math.inf),
             friction: bool = True) -> RolloutResult:
@@ -178,7 +185,7 @@ def rollout(theta_o: float, theta_d: float, psi: float, bar: BarParams,
     ``friction`` must be the simulator's ``sim.friction_enabled``: the frictionless
     swing (eq. 15) of the paper's law travels much farther than the damped one.
     """
-    plant = ModelPlant(bar, friction=friction, period=cfg.control_period_s)
+    plant = model_plant(bar, cfg, friction)
     plant.reset(theta_o, psi, theta_d)
     goal = RegraspGoal(plant.state.episode, theta_d, psi)
     controller = RegraspController(bar, cfg)
@@ -369,7 +376,7 @@ def limited_rollout(theta_o: float, theta_d: float, psi: float, bar: BarParams,
                     observer=None) -> RolloutResult:
     """Algorithm 1 with the arm's limits (``cfg.arm_limits``) from an absolute start x."""
     z, window = _line(spec, psi)
-    plant = ModelPlant(bar, friction=friction, period=cfg.control_period_s)
+    plant = model_plant(bar, cfg, friction)
     plant.reset(theta_o, psi, theta_d, pivot_x)
     goal = RegraspGoal(plant.state.episode, theta_d, psi, pivot_x=pivot_x, pivot_z=z,
                        gripper_length=spec.gripper_length, travel_min=window[0],
@@ -420,7 +427,7 @@ def _needs(theta_o: float, theta_d: float, psi: float, bar: BarParams, cfg: Cont
         x, v, a = state.pivot_position, state.pivot_velocity, cmd.pivot_acceleration
         tracker.add(x, v, env.torques(x, v, a, bar, state.phi, state.phi_dot, fr))
 
-    plant = ModelPlant(bar, friction=friction, period=cfg.control_period_s)
+    plant = model_plant(bar, cfg, friction)
     plant.reset(theta_o, psi, theta_d, x0)
     goal = RegraspGoal(plant.state.episode, theta_d, psi)
     run(RegraspController(bar, ideal), plant, goal, cfg.timeout_s + cfg.settle_timeout_s,

@@ -8,7 +8,11 @@ pivot realises the commanded acceleration exactly and the bar follows eq. (3) (n
 4-8, Karnopp's band; both jaws), integrated with semi-implicit Euler substeps. With
 ``friction=False`` the swing is frictionless (the paper's eq. 15 assumption), but a clamp
 still works: kinetic friction acts only under a clamp-level force, at least m g l / gamma
-(what holds the bar against gravity in any pose; swing forces stay well below it). Its
+(what holds the bar against gravity in any pose; swing forces stay well below it). The
+jaws press the commanded force through the controller's own model of its gripper (the
+transport delay and the first-order lag of ``controller.gripper_*``, ``grip_ahead``; the
+period's mean force is applied), so a plan is made for the gripper the controller
+commands. Its
 ``state`` has the fields of ObjectState that the controller reads, so the same
 :class:`~swingup_controller.algorithm.RegraspController` drives it and the simulator.
 """
@@ -21,10 +25,12 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from swingup_controller.algorithm import Command, Phase, RegraspController, RegraspGoal
+from swingup_controller.grip_ahead import delay_periods
 from swingup_controller.outcome import Reason
 from swingup_core.bar import BarParams, drive_torque, energy, wrap
 from swingup_core.friction import Contact, joint_friction, stop_reversal
 from swingup_core.plant import PlantState
+from swingup_sim.imperfections import Delay, FirstOrderLag
 
 
 @dataclass
@@ -68,7 +74,10 @@ class ModelPlant:
     """Eq. (3) with eq. (7) friction on an ideal pivot; one :meth:`step` per control period."""
 
     def __init__(self, bar: BarParams, friction: bool = True, period: float = 0.001,
-                 substeps: int = 4) -> None:
+                 substeps: int = 4, gripper_tau: float = 0.0, gripper_delay: float = 0.0,
+                 reset_force: float = 0.0) -> None:
+        """``gripper_tau``, ``gripper_delay`` (s): the gripper's lag and delay (0: the
+        paper's instant force); ``reset_force`` (N): its force at rest after a reset."""
         self.bar = bar
         self.friction = friction
         self.period = period
@@ -79,6 +88,9 @@ class ModelPlant:
         self.stick_band = 1e-3
         #: per-jaw force from which friction acts even with ``friction=False``, N
         self.clamp_force = bar.mgl / bar.gamma
+        self._delay = Delay(delay_periods(gripper_delay, period))
+        self._lag = FirstOrderLag(gripper_tau, period)
+        self.reset_force = reset_force
 
     def reset(self, theta_initial: float, pitch: float, theta_goal: float = math.nan,
               pivot_x: float = 0.0) -> None:
@@ -90,11 +102,16 @@ class ModelPlant:
                                 pivot_position=float(pivot_x))
         self._phi = phi
         self._contact = Contact.STICK
+        self._delay.reset(self.reset_force)
+        self._lag.reset(self.reset_force)
 
     def step(self, pivot_acceleration: float, normal_force: float) -> ModelState:
         """Hold (a, f_N) for one period; returns the new state."""
         h = self.period / self.substeps
         s = self.state
+        if self._delay.steps or self._lag.tau > 0.0:
+            self._lag.step(self._delay.push(normal_force))
+            normal_force = self._lag.mean
         x, v, phi_dot = s.pivot_position, s.pivot_velocity, s.phi_dot
         for _ in range(self.substeps):
             phi_dot = self._substep(pivot_acceleration, normal_force, phi_dot, h)

@@ -54,10 +54,11 @@ breaks away the drive's way. So ``tau * theta_dot <= 0`` (eq. 8) holds after eve
 
 Linear slip, eqs. (9)-(11): every substep the force the grip transmits to the bar is
 ``m (a_COM - g)`` (physical; the paper's eq. 10 ``m a_COM`` with ``physical_reaction:
-false``), a_COM from eq. (9) with the pivot's full acceleration. The largest value over the
-control period is compared with the jaws' capacity 2 mu f_N (two jaws, the paper's eq. 11
-has mu f_N). A control step in which it exceeds the capacity is flagged ``linear_slip`` and
-counted; the bar sliding along its length is not modelled, so a flagged run is invalid
+false``), a_COM from eq. (9) with the pivot's full acceleration. Each substep's value is
+compared with the jaws' capacity 2 mu f_N at that substep's *actual* force (two jaws, the
+paper's eq. 11 has mu f_N; :attr:`RunStats.min_grip_ratio` is the closest it came). A
+control step in which it exceeds the capacity is flagged ``linear_slip`` and counted; the
+bar sliding along its length is not modelled, so a flagged run is invalid
 from that step on (the controller aborts on it).
 
 Published state (:class:`SimState`, one per control step): positions re-synchronised with
@@ -66,13 +67,19 @@ the velocities; ``pivot_acceleration`` is the *realised* mean over the period,
 force, ``friction_torque``, ``holding_torque`` (= |tau_t|) and ``contact`` those of the last
 substep.
 
-Safe state (:meth:`Simulator.safe_stop`, or a protective stop): the sim itself clamps the
-bar with ``max_normal_force`` and brakes the pivot's horizontal motion at
-``brake_deceleration`` (harder if needed to stop inside the workspace) until the arm is at
-rest, ignoring the commands; :meth:`Simulator.reset` leaves it. Workspace: a step that
-brings the wrist within ``singularity_margin`` of a singular boundary raises
-:class:`WorkspaceError` (and sets :attr:`Simulator.fault`), and the simulator refuses to
-step until a reset.
+Gripper (``gripper``, :mod:`swingup_sim.gripper`): the commanded force goes through an
+actuator stepped per physics substep (transport delay, first-order lag, force-rate limit,
+range [gripper_min_force, max_normal_force]); ``gripper: ideal`` is the paper's instant
+force. ``normal_force`` in the state is the actual force, ``normal_force_command`` the
+command. A reset puts the actuator at rest at ``max_normal_force`` (the bar held).
+
+Safe state (:meth:`Simulator.safe_stop`, or a protective stop): the sim itself commands the
+clamp at ``max_normal_force`` (through the gripper, which reaches it at its own pace) and
+brakes the pivot's horizontal motion at ``brake_deceleration`` (harder if needed to stop
+inside the workspace) until the arm is at rest, ignoring the commands;
+:meth:`Simulator.reset` leaves it. Workspace: a step that brings the wrist within
+``singularity_margin`` of a singular boundary raises :class:`WorkspaceError` (and sets
+:attr:`Simulator.fault`), and the simulator refuses to step until a reset.
 
 Departures from the paper, and why: eq. (6)'s gravity sign follows eq. (3) (see
 :func:`swingup_core.bar.drive_torque`); eq. (7)'s band torque is replaced by the dissipative
@@ -105,6 +112,8 @@ from swingup_core.friction import (
 )
 from swingup_core.params import doc, require_non_negative, require_positive, shipped
 from swingup_core.plant import PlantState
+from swingup_sim.gripper import MODES as GRIPPER_MODES
+from swingup_sim.gripper import Gripper
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Velocity (m/s, rad/s) below which the arm and the bar count as at rest.
@@ -162,6 +171,17 @@ class SimConfig:
         "safe state: horizontal pivot deceleration used to bring the arm to rest, m/s^2")
     max_normal_force: float = doc(
         "largest per-jaw normal force the gripper applies (commands are clipped), N")
+    gripper: str = doc(
+        "gripper model: 'lag' (an actuator: transport delay, first-order lag, force-rate "
+        "limit, force range; swingup_sim.gripper) or 'ideal' (the paper's instant force)")
+    gripper_tau_s: float = doc("gripper 'lag': time constant of the force response, s")
+    gripper_delay_s: float = doc(
+        "gripper 'lag': transport delay of the force command, a whole number of physics "
+        "substeps, s")
+    gripper_rate_limit: float = doc(
+        "gripper 'lag': largest rate of change of the per-jaw force (0 = none), N/s")
+    gripper_min_force: float = doc(
+        "smallest per-jaw normal force the gripper applies (commands are clipped), N")
     singularity_margin: float = doc(
         "closest the wrist may come to a singular boundary of its reach, m")
     limits: str = doc(
@@ -183,7 +203,19 @@ class SimConfig:
         require_non_negative(
             self, "karnopp_epsilon", "gripper_length", "kp_vertical", "kd_vertical",
             "kp_pitch", "kd_pitch", "singularity_margin", "torque_limit_scale",
+            "gripper_tau_s", "gripper_delay_s", "gripper_rate_limit", "gripper_min_force",
         )
+        if self.gripper not in GRIPPER_MODES:
+            raise ValueError(f"gripper must be one of {', '.join(GRIPPER_MODES)} ('lag': the "
+                             f"actuator model, 'ideal': the paper's instant force), got "
+                             f"{self.gripper!r}")
+        if self.gripper_min_force > self.max_normal_force:
+            raise ValueError(f"gripper_min_force ({self.gripper_min_force}) must be <= "
+                             f"max_normal_force ({self.max_normal_force})")
+        delay = self.gripper_delay_s / self.physics_dt
+        if abs(delay - round(delay)) > 1e-6 * max(1.0, delay):
+            raise ValueError(f"gripper_delay_s ({self.gripper_delay_s}) must be a whole number "
+                             f"of physics substeps of {self.physics_dt} s")
         if not (math.isfinite(self.pivot_x) and math.isfinite(self.pivot_z)):
             raise ValueError("pivot_x and pivot_z must be finite")
         ratio = self.control_dt / self.physics_dt
@@ -197,6 +229,12 @@ class SimConfig:
     def substeps(self) -> int:
         """Physics substeps per control period."""
         return round(self.control_dt / self.physics_dt)
+
+    def make_gripper(self) -> Gripper:
+        """The gripper these settings describe, stepped per physics substep."""
+        return Gripper(self.gripper, self.gripper_tau_s,
+                       round(self.gripper_delay_s / self.physics_dt), self.gripper_rate_limit,
+                       self.gripper_min_force, self.max_normal_force, self.physics_dt)
 
 
 @dataclass(slots=True)
@@ -221,7 +259,7 @@ class SimState:
     contact: Contact
     friction_torque: float  # N m, both jaws
     holding_torque: float  # N m, |tau_t|
-    normal_force: float  # N per jaw, applied
+    normal_force: float  # N per jaw, actual (the gripper's output at the period's end)
     pivot_position: float  # m, world x
     pivot_velocity: float  # m/s
     pivot_acceleration: float  # m/s^2, realised: mean over the control period
@@ -233,6 +271,7 @@ class SimState:
     joint_efforts: tuple[float, ...] = ()  # N m: arm torques, then the bar friction torque
     pivot_height: float = 0.0  # m, world z
     safe_stop: bool = False
+    normal_force_command: float = 0.0  # N per jaw, commanded (clipped to the gripper's range)
 
     def plant_state(self) -> PlantState:
         """What Algorithm 1 reads of this state (the adapter to the controller's type)."""
@@ -253,6 +292,9 @@ class RunStats:
     linear_slip_steps: int  # control steps with linear slip (ObjectState.linear_slip_count)
     peak_pivot_reaction: float  # N
     min_singularity_margin: float  # m, closest approach of the wrist to a singular boundary
+    # min over the substeps of the jaws' linear capacity 2 mu f_N (actual force) / the grip
+    # reaction: linear slip iff < 1; the controller's eq. (11) sizing mu f_N is half of it
+    min_grip_ratio: float = math.inf
 
     @property
     def torque_ratio(self) -> np.ndarray:
@@ -318,6 +360,8 @@ class Simulator:
         self._g_reaction = bar.gravity if cfg.physical_reaction else 0.0
         self._fid = self.arm.pivot_frame
         self._substeps = cfg.substeps
+        self._gripper = cfg.make_gripper()
+        self._capacity = linear_capacity(1.0, bar.mu)  # per N of normal force, eq. (11)
         # Joint torque and speed limits (None: the ideal arm); floats for the inner loop.
         limited = cfg.limits == "urdf"
         scale = cfg.torque_limit_scale if limited else 0.0
@@ -348,6 +392,7 @@ class Simulator:
             linear_slip_steps=self._slip_count,
             peak_pivot_reaction=self._peak_reaction,
             min_singularity_margin=self._min_margin,
+            min_grip_ratio=self._min_grip_ratio,
         )
 
     @property
@@ -412,8 +457,10 @@ class Simulator:
         self._slipping = False
         self._peaks = [0.0] * 6  # |tau| of the 3 arm joints, then |qdot|
         self._peak_reaction, self._min_margin = 0.0, math.inf
+        self._min_grip_ratio = math.inf
         self._tau = (0.0,) * self._model.nv
-        self._fn = cfg.max_normal_force
+        self._gripper.reset(cfg.max_normal_force)  # at rest, holding the bar
+        self._fn = self._gripper.actual
         self._reaction = 0.0
         self._hold_initial(theta_initial)
         self._state = self._snapshot(0.0, False)
@@ -422,8 +469,12 @@ class Simulator:
     def step(self, pivot_acceleration: float, normal_force: float) -> SimState:
         """Advance one control period with the inputs held; returns the new state.
 
-        ``normal_force`` (per jaw) is clipped to [0, max_normal_force]: the jaws can only
-        press, and only so hard. In the safe state both inputs are ignored.
+        ``normal_force`` (per jaw) is the gripper's command: clipped to [gripper_min_force,
+        max_normal_force] (the jaws can only press, and only so hard), then, with gripper
+        'lag', delayed, lagged and rate limited per substep (:mod:`swingup_sim.gripper`);
+        the friction and the linear-slip check of each substep use the actual force. In the
+        safe state both inputs are ignored and the gripper is commanded max_normal_force
+        (which it reaches at its own pace).
         """
         if self._state is None:
             raise RuntimeError("Simulator.reset() has not been called")
@@ -434,16 +485,19 @@ class Simulator:
                 f"inputs must be finite: a={pivot_acceleration}, f_N={normal_force}"
             )
         f_max = self.cfg.max_normal_force
-        fn = f_max if self._safe else min(max(normal_force, 0.0), f_max)
-        self._fn = fn
+        command = f_max if self._safe else normal_force
         self._reaction = 0.0
+        self._slip_step = False
         vx_start = self._state.pivot_velocity
-        substep = self._substep
+        substep, actuate = self._substep, self._gripper.step
+        fn = self._fn
         for _ in range(self._substeps):
+            fn = actuate(command)
             if substep(pivot_acceleration, fn):  # a protective stop: clamp from now on
-                self._fn = fn = f_max
+                command = f_max
+        self._fn = fn
         self._step += 1
-        slip = self._reaction > linear_capacity(fn, self.bar.mu)
+        slip = self._slip_step
         self._count_slip(slip)
         self._state = self._snapshot(vx_start, slip)
         self._check_workspace()
@@ -549,6 +603,12 @@ class Simulator:
         reaction = self._m * math.sqrt(fx * fx + fz * fz)
         if reaction > self._reaction:
             self._reaction = reaction
+        # Eq. (11) against the jaws' linear capacity 2 mu f_N at this substep's actual force.
+        capacity = self._capacity * fn
+        if reaction > capacity:
+            self._slip_step = True
+        if reaction * self._min_grip_ratio > capacity:
+            self._min_grip_ratio = capacity / reaction
         self._contact, self._tau_f, self._tau_t = contact, tau_f, tau_t
         self._tau = (t0, t1, t2, tau_f)  # tau_f: the torque at the end of the substep
         # Peaks against the URDF limits, unrolled in floats (the inner loop's cheapest form).
@@ -635,6 +695,7 @@ class Simulator:
             friction_torque=self._tau_f,
             holding_torque=abs(self._tau_t),
             normal_force=self._fn,
+            normal_force_command=self._gripper.command,
             pivot_position=px,
             pivot_velocity=vx,
             # Realised, as the mean over the period: what the arm actually did.
