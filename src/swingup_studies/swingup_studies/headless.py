@@ -99,7 +99,7 @@ FIELDS = (
     "pivot_x_m", "catch_time_s", "peak_pivot_acceleration_m_s2",
     "peak_realised_acceleration_m_s2", "final_error_deg", "final_theta_dot_rad_s",
     "linear_slip_steps", "peak_joint_speed_ratio", "peak_joint_effort_ratio", "limiting_joint",
-    "sim_time_s", "estimator", "reason_code",
+    "peak_swing_force_n", "min_grip_ratio", "sim_time_s", "estimator", "reason_code",
 )
 
 Travel = Callable[[float], tuple[float, float]]
@@ -266,8 +266,11 @@ def run_regrasp(
     ``linear_slip_steps``, ``peak_joint_speed_ratio`` and ``peak_joint_effort_ratio`` (the
     largest peak |joint velocity| / URDF velocityLimit and |joint torque| / effortLimit of the
     arm joints: 1.0 is the limit), ``limiting_joint`` (the arm joint with the largest of
-    those ratios; ``Simulator.stats``), ``sim_time_s``, ``estimator``. Values that do not
-    apply are NaN (``limiting_joint``: empty).
+    those ratios; ``Simulator.stats``), ``peak_swing_force_n`` (the largest per-jaw force
+    commanded in the impact and the swing), ``min_grip_ratio`` (the least linear capacity
+    2 mu f_N of the jaws' *actual* force over the grip reaction, over the run's substeps:
+    below 1 is linear slip; ``RunStats.min_grip_ratio``), ``sim_time_s``, ``estimator``.
+    Values that do not apply are NaN (``limiting_joint``: empty).
     """
     bar = bar if bar is not None else BarParams()
     sim_cfg = sim_cfg if sim_cfg is not None else SimConfig()
@@ -326,6 +329,8 @@ def run_regrasp(
         "final_theta_dot_rad_s": true.theta_dot,
         "linear_slip_steps": true.linear_slip_count,
         **limit_figures(sim.stats),
+        "peak_swing_force_n": rec.peak_swing_force,
+        "min_grip_ratio": sim.stats.min_grip_ratio,
         "sim_time_s": true.t,
     }
     if phase == Phase.DONE:
