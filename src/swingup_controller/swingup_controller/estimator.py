@@ -202,7 +202,10 @@ class EstimatingController(RegraspController):
     """A :class:`RegraspController` fed with :class:`PendulumEKF` estimates.
 
     ``update(state)`` filters the measured state, lets Algorithm 1 answer the estimate, and
-    remembers the command for the filter's next prediction; the rest is Algorithm 1's.
+    remembers the command for the filter's next prediction, with the force the jaws will
+    actually press through the gripper's lag and delay (the controller's model of its
+    gripper, ``grip_ahead``; the command itself on the paper's gripper); the rest is
+    Algorithm 1's.
     """
 
     def __init__(self, bar: BarParams, cfg: ControllerConfig) -> None:
@@ -211,7 +214,7 @@ class EstimatingController(RegraspController):
 
     def update(self, state: PlantState) -> Command:
         cmd = super().update(self.filter.estimate(state))
-        self.filter.record(cmd.pivot_acceleration, cmd.normal_force)
+        self.filter.record(cmd.pivot_acceleration, self.gripper.applied)
         return cmd
 
 

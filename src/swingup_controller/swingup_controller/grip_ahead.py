@@ -106,6 +106,12 @@ class ForceModel:
             y = u + (y - u) * alpha
         return y
 
+    @property
+    def applied(self) -> float:
+        """The modelled mean actual force over the period last committed, N (the command
+        itself with the paper's gripper): what the jaws press while it runs."""
+        return self._lag.mean
+
     def commit(self, command: float) -> None:
         """The command sent for the coming period (one call per control period)."""
         if self._pending:
