@@ -227,6 +227,7 @@ def test_safe_stop_when_the_commands_stop_mid_swing(client: Node, nodes) -> None
                       and driver.last.step > moving.step + 100, 60)
     # the clamp goes through the gripper: its actual force approaches the commanded 100 N
     assert driver.last.normal_force == pytest.approx(100.0, rel=1e-3)
+    assert driver.last.normal_force_command == 100.0
     assert driver.last.contact in (ObjectState.STICK, ObjectState.CLAMPED)
     assert driver.last.theta_dot == 0.0
     # ... and says so once the arm is at rest: HELD by the watchdog, never AT_REST.
@@ -268,6 +269,7 @@ def test_protective_stop_held_with_the_joint_its_speed_and_the_limit(client: Nod
     # Braked to rest and clamped, whatever the driver commanded (0.5 N, pushing on).
     spin_until(client, lambda: False, 0.3)
     assert driver.last.safe_stop and driver.last.normal_force == pytest.approx(100.0, rel=1e-3)
+    assert driver.last.normal_force_command == 100.0  # whatever the driver commanded
     assert abs(driver.last.pivot_velocity) < 1e-6
     assert max(abs(j.velocity[1]) for j in joints) > 3.0
     assert max(abs(v) for v in joints[-1].velocity[:3]) < 1e-6

@@ -20,7 +20,9 @@ float64 energy_goal           # J, E_d = E(theta_goal + psi, 0) (NaN if no goal)
 uint8 contact                 # STICK, SLIP or CLAMPED
 float64 friction_torque       # N m, total of both jaws on the bar
 float64 holding_torque        # N m, |tau_t|: the torque the jaws must cancel to hold (eq. 6)
-float64 normal_force          # N, applied per jaw (each of the two jaws presses this much)
+float64 normal_force          # N, actual per jaw (each of the two jaws presses this much):
+                              # the gripper's output after its delay, lag and rate limit
+float64 normal_force_command  # N, commanded per jaw (the last command, clipped to the range)
 float64 pivot_position        # m, horizontal pivot position (world x)
 float64 pivot_velocity        # m/s, horizontal
 float64 pivot_acceleration    # m/s^2, horizontal, realised by the arm

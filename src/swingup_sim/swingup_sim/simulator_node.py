@@ -531,7 +531,7 @@ class SimulatorNode(Node):
         m.theta_goal, m.energy, m.energy_goal = s.theta_goal, s.energy, s.energy_goal
         m.contact = int(s.contact)
         m.friction_torque, m.holding_torque = s.friction_torque, s.holding_torque
-        m.normal_force = s.normal_force
+        m.normal_force, m.normal_force_command = s.normal_force, s.normal_force_command
         m.pivot_position, m.pivot_velocity = s.pivot_position, s.pivot_velocity
         m.pivot_acceleration, m.pivot_reaction = s.pivot_acceleration, s.pivot_reaction
         m.linear_slip, m.linear_slip_count = s.linear_slip, s.linear_slip_count

@@ -119,7 +119,7 @@ def plot_bag(view: BagView, out: Path, state_topic: str = STATE_TOPIC,
         axes[1].plot(ts, sv["energy"], label="$E$")
         axes[1].plot(ts, sv["energy_goal"], "--", label="$E_d$ (goal)")
         axes[2].plot(ts, sv["pivot_acceleration"], label="realised")
-        axes[3].plot(ts, sv["normal_force"], label="applied")
+        axes[3].plot(ts, sv["normal_force"], label="actual (through the gripper)")
     if command.t:
         axes[2].step(tc, cv["pivot_acceleration"], where="post", label="commanded", alpha=0.8)
         axes[3].step(tc, cv["normal_force"], where="post", label="commanded", alpha=0.8)
