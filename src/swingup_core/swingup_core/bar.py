@@ -22,8 +22,6 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from swingup_core.params import doc, require_positive, shipped
 
 #: Standard gravity (m/s^2); the simulator reads its own value from config.
@@ -125,16 +123,18 @@ def energy_rate(
 
 def com_acceleration(
     p: BarParams, phi: float, phi_dot: float, phi_ddot: float, a: float
-) -> np.ndarray:
+) -> tuple[float, float]:
     """Eq. (9): COM acceleration (x, z) for a pivot accelerating by ``a`` along x.
 
     With r = l (sin phi, cos phi): a_COM = a_pivot + phi_ddot k x r + phi_dot k x (k x r).
+    Plain floats, not an array: the grip force of every control step (and of every sample
+    of the grip's look-ahead) goes through here, and a 2-vector array cost more than the
+    arithmetic.
     """
     s, c = math.sin(phi), math.cos(phi)
     l = p.com_offset
-    return np.array(
-        [a + l * (c * phi_ddot - s * phi_dot**2), -l * (s * phi_ddot + c * phi_dot**2)]
-    )
+    w2 = phi_dot * phi_dot
+    return a + l * (c * phi_ddot - s * w2), -l * (s * phi_ddot + c * w2)
 
 
 def pivot_reaction(
@@ -151,10 +151,10 @@ def pivot_reaction(
     ``m (a_COM - g)``: a bar at rest is held against its weight, which eq. (10) forgets.
     ``physical=True`` (the default) uses the latter, ``physical=False`` the paper's.
     """
-    acc = com_acceleration(p, phi, phi_dot, phi_ddot, a)
+    ax, az = com_acceleration(p, phi, phi_dot, phi_ddot, a)
     if physical:
-        acc = acc + np.array([0.0, p.gravity])
-    return p.mass * float(np.hypot(acc[0], acc[1]))
+        az += p.gravity
+    return p.mass * math.hypot(ax, az)
 
 
 def grip_force(
