@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -169,18 +170,23 @@ def test_planner_places_the_paper_cases_within_the_limits() -> None:
         assert "peak joint speed" in p.pitch_reason
 
 
-def test_planner_refuses_what_the_limited_arm_cannot_do_naming_the_joint() -> None:
+@pytest.mark.parametrize(("gripper", "factors"), [
+    ({"gripper_tau_s": 0.0, "gripper_delay_s": 0.0}, (3.11, 3.11)),  # the issue's 3.11x
+    ({}, (3.11, 3.5)),  # the default gripper's (3.29x): the grip planned ahead drags more
+], ids=["paper's gripper", "default gripper"])
+def test_planner_refuses_what_the_limited_arm_cannot_do_naming_the_joint(gripper,
+                                                                         factors) -> None:
     """At 20 % of the speed limits the paper's case cannot pump its energy in time at
-    pitch 130 deg: ARM_LIMIT, with what the ideal-arm law would need, joint named. On the
-    paper's gripper: through the default one the ideal-arm law's swing does not fit the
-    travel at all, and the refusal is ROLLOUT_FAILS without the factor (issue 13)."""
-    cfg = dataclasses.replace(ControllerConfig(), speed_margin=0.2, gripper_tau_s=0.0,
-                              gripper_delay_s=0.0)
+    pitch 130 deg: ARM_LIMIT, with what the ideal-arm law would need, joint named. With
+    the default gripper too: while its kick was timed from the lagging jaws' breakaway the
+    ideal-arm swing outgrew the travel and the refusal was ROLLOUT_FAILS, no joint named."""
+    cfg = dataclasses.replace(ControllerConfig(), speed_margin=0.2, **gripper)
     with pytest.raises(RequestError) as err:
         plan(math.radians(80), math.radians(-110), PSI, NAN, NAN, NAN, NAN, BAR, cfg, arm=SPEC)
     assert err.value.reason == Reason.ARM_LIMIT
     assert "the elbow's speed limit" in str(err.value)
-    assert "3.1" in str(err.value)  # the issue's measured 3.11x
+    factor = float(re.search(r"needs at least ([0-9.]+)x", str(err.value)).group(1))
+    assert factors[0] <= factor <= factors[1]
 
 
 def test_config_validates_the_limits_parameters() -> None:

@@ -134,7 +134,11 @@ def peer():
 
 
 def test_answers_every_state_runs_algorithm_1_and_a_cancel_aborts(nodes, peer):
-    proc = nodes(_command(), "controller", env=_env())
+    # The paper's gripper: the kick of eq. (20) at the first step. Through the default one
+    # a goal without the arm's line (the ideal arm) first waits for the jaws to let go
+    # (RegraspController._impact_step; test_ctrl_state_machine).
+    proc = nodes(_command("-p", "controller.gripper_tau_s:=0.0",
+                          "-p", "controller.gripper_delay_s:=0.0"), "controller", env=_env())
     first = peer.exchange(peer.state(0), timeout=30.0)
     assert first.phase == msgs.GripperCommand.IDLE and first.normal_force > 0.0
     again = peer.exchange(peer.state(0))

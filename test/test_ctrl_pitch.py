@@ -53,12 +53,13 @@ def test_goal_in_the_stick_band_is_refused():
     assert not ok and "stick short of the goal" in reason and code == Reason.WOULD_STICK
 
 
-def test_reach_is_checked_in_the_model():
-    """The paper's case needs ~0.7 m of pivot travel, more than the UR5 has either way.
-
-    On the paper's gripper (no lag, no delay): through the default gripper the grip planned
-    ahead drags a little more and the swing travels to the reach itself (0.735 m)."""
-    cfg = dataclasses.replace(CFG, gripper_tau_s=0.0, gripper_delay_s=0.0)
+@pytest.mark.parametrize("gripper", [{}, {"gripper_tau_s": 0.0, "gripper_delay_s": 0.0}],
+                         ids=["default gripper", "paper's gripper"])
+def test_reach_is_checked_in_the_model(gripper):
+    """The paper's case needs ~0.7 m of pivot travel, more than the UR5 has either way;
+    through the default gripper too (0.714 m; 0.777 m while the kick was timed from the
+    lagging jaws' breakaway, which no start fitted: ``RegraspController._impact_step``)."""
+    cfg = dataclasses.replace(CFG, **gripper)
     ok, reason, code = check_pitch(D(80), D(-110), D(130), BAR, cfg)
     assert not ok and "exceeds the reach" in reason and code == Reason.TRAVEL
     wide = dataclasses.replace(cfg, reach_limit_m=2.0)

@@ -7,9 +7,10 @@ import math
 
 import pytest
 
-from swingup_controller.algorithm import Phase, RegraspController, RegraspGoal
+from swingup_controller.algorithm import RELEASE_DRAG, Phase, RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.outcome import Reason
+from swingup_controller.pitch import model_plant
 from swingup_controller.rollout import ModelPlant, ModelState, run
 from swingup_core.bar import BarParams, drive_torque
 
@@ -17,6 +18,7 @@ BAR = BarParams()
 CFG = ControllerConfig()
 D = math.radians
 THETA_O, THETA_D, PSI = D(80), D(-110), D(130)
+DT = CFG.control_period_s
 
 
 def _armed(cfg: ControllerConfig = CFG, **goal) -> tuple[RegraspController, ModelPlant]:
@@ -74,27 +76,55 @@ def test_impact_lasts_delta_t():
 
 
 def test_impact_lasts_delta_t_after_the_lagging_jaws_let_go():
-    """Through the gripper's delay and lag the jaws open late from the reset's clamp:
-    Delta t counts from the step the modelled force falls below the impact's hold force."""
-    ctl, plant = _armed()
+    """Through the gripper's delay and lag the jaws open late from the reset's clamp: the
+    pivot waits at rest (a kick on a held bar only spends travel), and Delta t counts from
+    the step the modelled force has fallen to where the jaws' drag 2 nu f_N is
+    RELEASE_DRAG of the impact's drive torque: after the delay, tau ln(f_max / f_free)."""
+    ctl, _ = _armed()
     assert ctl.gripper.active
-    phases = _drive(ctl, plant, 80)
-    n_impact = phases.count(Phase.IMPACT)
-    delta_t = round(CFG.impact_duration_s / CFG.control_period_s)
-    assert delta_t + ctl.gripper.delay_steps < n_impact < 3 * delta_t
-    assert phases[n_impact] == Phase.SWING and phases[:n_impact] == [Phase.IMPACT] * n_impact
+    plant = model_plant(BAR, CFG, friction=True)  # the jaws as the controller models them
+    plant.reset(THETA_O, PSI, THETA_D)
+    phi_o = plant.state.phi
+    commands = []
+    for _ in range(80):
+        cmd = ctl.update(plant.state.plant_state())
+        commands.append(cmd)
+        plant.step(cmd.pivot_acceleration, cmd.normal_force)
+    impact = [c for c in commands if c.phase == Phase.IMPACT]
+    assert commands[len(impact)].phase == Phase.SWING
+    assert all(c.phase == Phase.IMPACT for c in commands[:len(impact)])
+    waited = [c for c in impact if c.pivot_acceleration == 0.0]
+    assert impact[:len(waited)] == waited  # the wait, then the kick
+    kicks = {c.pivot_acceleration for c in impact[len(waited):]}
+    assert kicks == {ctl._impact_accel}
+    assert len(impact) - len(waited) == round(CFG.impact_duration_s / CFG.control_period_s)
+    free = RELEASE_DRAG * abs(drive_torque(BAR, phi_o, ctl._impact_accel)) / (
+        2.0 * BAR.nu)
+    model = ctl.gripper
+    release = min(c.normal_force for c in waited)  # the command the jaws open toward
+    expected = model.delay_steps + math.log(
+        (CFG.max_normal_force - release) / (free - release)) * model.tau / DT
+    assert len(waited) == pytest.approx(expected, abs=1.0)
 
 
-def test_waits_for_its_episode():
+@pytest.mark.parametrize("paper_gripper", [True, False], ids=["paper's gripper", "default"])
+def test_waits_for_its_episode(paper_gripper):
+    """Then kicks at once on the paper's gripper; through the lagging one (on the ideal
+    arm) the pivot first waits for the jaws to let go, with the release force commanded."""
+    cfg = dataclasses.replace(CFG, gripper_tau_s=0.0, gripper_delay_s=0.0) if paper_gripper \
+        else CFG
     plant = ModelPlant(BAR)
     plant.reset(THETA_O, PSI, THETA_D)
-    ctl = RegraspController(BAR, CFG)
+    ctl = RegraspController(BAR, cfg)
     assert ctl.arm(RegraspGoal(plant.state.episode + 1, THETA_D, PSI))[0]
     cmd = ctl.update(plant.state.plant_state())  # still the old episode: held
     assert cmd.phase == Phase.IMPACT and cmd.pivot_acceleration == 0.0
+    held = cmd.normal_force
     plant.reset(THETA_O, PSI, THETA_D)
     cmd = ctl.update(plant.state.plant_state())
-    assert cmd.phase == Phase.IMPACT and abs(cmd.pivot_acceleration) == CFG.impact
+    assert cmd.phase == Phase.IMPACT
+    assert abs(cmd.pivot_acceleration) == (cfg.impact if paper_gripper else 0.0)
+    assert cmd.normal_force < 0.1 * held  # the release commanded at once either way
 
 
 def test_duplicate_step_same_command_no_advance():

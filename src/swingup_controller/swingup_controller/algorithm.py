@@ -79,6 +79,9 @@ PITCH_TOLERANCE = 0.01
 #: triggers it.
 SHORTFALL_ABS = 0.5
 SHORTFALL_REL = 0.02
+#: Through a lagging gripper on the ideal arm the impact starts once the jaws' modelled
+#: kinetic drag is at most this fraction of its drive torque (``RegraspController._released``).
+RELEASE_DRAG = 0.25
 
 
 class Phase(IntEnum):
@@ -182,7 +185,6 @@ class RegraspController:
         #: The controller's model of its gripper (``grip_ahead``); inactive: the paper's.
         self.gripper = ForceModel(cfg.gripper_tau_s, cfg.gripper_delay_s,
                                   cfg.control_period_s, cfg.max_normal_force)
-        self._ahead: list[tuple[float, float, float, float]] = []
 
     def _reset_episode_state(self) -> None:
         self._started = False
@@ -200,7 +202,10 @@ class RegraspController:
         self._clamp_force = self.cfg.max_normal_force
         self._last_velocity = math.nan  # m/s, the pivot's, in the state answered last
         self._reach = math.inf  # |a| the arm realised when it fell short of the command
-        self._ahead = []
+        # the look-ahead's rollout (grip_ahead.look_ahead) ...
+        self._ahead: list[tuple[float, float, float, float]] = []
+        self._ahead_t = math.nan  # ... made at this time, s ...
+        self._ahead_reach = math.inf  # ... for this shortfall of the arm (_arm_reach)
         self._phi_d = self._e_goal = math.nan
 
     # -- commands from outside -----------------------------------------------------------
@@ -397,23 +402,47 @@ class RegraspController:
     def _impact_step(self, state: PlantState) -> Command:
         """Line 5: a(0) = delta g for Delta t, with the eq. (11) grip so the bar is released.
 
-        Through a lagging gripper the jaws open late (from the reset's clamp): Delta t
-        counts from the step the modelled actual force has fallen below what holds the bar
-        against the impact (|tau_t| / 2 gamma, eq. 6), not from the first step, so the
-        impact acts on a released bar for its whole Delta t (a departure from line 5)."""
+        Through a lagging gripper the jaws open late (from the reset's clamp), so Delta t
+        does not count from the first step (a departure from line 5); from when depends on
+        what binds the arm (:meth:`_released`):
+
+        - with the arm's limits (the limiter): from breakaway, the step the modelled actual
+          force falls below what holds the bar against the kick (|tau_t| / 2 gamma,
+          eq. 6), kicking from the first step. The speed-capped law needs that running
+          start: held still until the jaws were open, the 20 ms / 5 ms gripper's first
+          paper case no longer finished in the planner's model (timeout; every threshold
+          of 0.05 to 0.45 tried), and it does with the kick from the first step;
+        - on the ideal arm (no limiter), whose travel only the planner checks: the pivot
+          is held still until the jaws' kinetic drag 2 nu f_N (eq. 5) is at most
+          :data:`RELEASE_DRAG` of the kick's |tau_t| (eq. 3), and Delta t counts from
+          there. A kick on a held bar only spends travel (the bar turns with the
+          gripper), and from breakaway to there the drag still brakes the bar: timed from
+          breakaway, the kick left the paper's first case at 65 % of the ideal gripper's
+          speed, the law made up for it with pivot travel, and the swing needed 0.777 m
+          where the arm has 0.745 m (TRAVEL); this way 0.714 m, caught at 0.358 s.
+        """
         if not self._started:
             return self._hold(state, Phase.IMPACT)
-        if math.isnan(self._t_impact):
-            hold = abs(drive_torque(self.bar, state.phi, self._impact_accel)) / (
-                2.0 * self.bar.gamma)
-            if self.gripper.now <= hold:
-                self._t_impact = float(state.t)
+        if math.isnan(self._t_impact) and self._released(state):
+            self._t_impact = float(state.t)
         if (state.t - self._t_impact
                 >= self.cfg.impact_duration_s - 0.5 * self.cfg.control_period_s):
             self.phase = Phase.SWING
             return self._swing_step(state)
-        a = self._limited(state, self._impact_accel, self._force_now())
+        if math.isnan(self._t_impact) and self.limiter is None:
+            a = 0.0  # the ideal arm waits for the release
+        else:
+            a = self._limited(state, self._impact_accel, self._force_now())
         return self._command(a, self._swing_grip(state, a), Phase.IMPACT)
+
+    def _released(self, state: PlantState) -> bool:
+        """The modelled jaws have let the bar go far enough for Delta t to start
+        (:meth:`_impact_step`): below the kick's breakaway force with the arm's limits,
+        below :data:`RELEASE_DRAG` of its drive torque in drag on the ideal arm."""
+        tau_t = abs(drive_torque(self.bar, state.phi, self._impact_accel))
+        if self.limiter is not None:
+            return self.gripper.now <= tau_t / (2.0 * self.bar.gamma)
+        return self.gripper.now <= RELEASE_DRAG * tau_t / (2.0 * self.bar.nu)
 
     def _swing_step(self, state: PlantState) -> Command:
         """Lines 6-10: the energy law until the state enters the goal ellipse."""
@@ -432,7 +461,7 @@ class RegraspController:
             force = self._swing_grip(state, a)
         else:
             a, force = self._compensated_step(state, phi_d, e_goal)
-        if self._ahead and self._catch_ahead(phi_d):
+        if self._ahead and self._catch_ahead(state.t, phi_d):
             # Line 11 ahead of the gripper: the clamp lands as the bar reaches the goal.
             return self._enter_catch(state, phi_d)
         return self._command(a, force, Phase.SWING)
@@ -517,10 +546,30 @@ class RegraspController:
 
     def _planned_force(self, state: PlantState, a: float) -> float:
         """The command that keeps the actual force above eq. (11) through the gripper's lag
-        and delay, for the controller's own coming accelerations (``grip_ahead``), N."""
-        cfg, model, lim = self.cfg, self.gripper, self.limiter
+        and delay, for the controller's own coming accelerations (``grip_ahead``), N.
+
+        The look-ahead is rolled out once per sample step (``window``'s stride of control
+        periods) and read shifted by its age in between: its samples are that far apart
+        anyway, and a rollout every period cost the controller ~7x the paper's gripper's
+        step. It is rolled out afresh whenever the arm's shortfall (``_arm_reach``)
+        changes, so a plant that stops doing what it is told is planned for at once."""
+        cfg, model = self.cfg, self.gripper
+        period = cfg.control_period_s
         stride, samples, at_d = window(model)
-        force = model.during()
+        age = round((state.t - self._ahead_t) / period) if self._ahead else stride
+        if age >= stride or age < 0 or self._ahead_reach != self._reach:
+            self._look_ahead(state, a, stride, samples)
+            age = 0
+        bounds = [row[3] for row in self._ahead[at_d:]]
+        lead = age * period + model.delay - at_d * stride * period
+        command = required_command(model, bounds, stride * period, lead)
+        return min(command, cfg.max_normal_force)
+
+    def _look_ahead(self, state: PlantState, a: float, stride: int, samples: int) -> None:
+        """Roll the bar forward from ``state`` under ``a`` now and the accelerations to come
+        (``grip_ahead.look_ahead``), and keep the rollout with its time."""
+        cfg, lim = self.cfg, self.limiter
+        force = self.gripper.during()
         impact_left = (cfg.impact_duration_s - 0.5 * cfg.control_period_s
                        - (state.t - self._t_impact)) if math.isfinite(self._t_impact) else math.inf
 
@@ -529,13 +578,11 @@ class RegraspController:
                 return a
             return self._predicted_accel(t < impact_left, phi, phi_dot, x, v, force)
 
-        rows = self._ahead = look_ahead(
+        self._ahead = look_ahead(
             self.bar, state.phi, state.phi_dot, lim.x if lim is not None else 0.0,
             state.pivot_velocity, accel, force, stride * cfg.control_period_s, samples,
-            cfg.physical_slip, cfg.grip_margin, cfg.max_normal_force)
-        bounds = [row[3] for row in rows[at_d:]]
-        command = required_command(model, bounds, stride * cfg.control_period_s)
-        return min(command, cfg.max_normal_force)
+            cfg.physical_slip, cfg.grip_margin, cfg.max_normal_force, self._reach)
+        self._ahead_t, self._ahead_reach = float(state.t), self._reach
 
     def _predicted_accel(self, impact: bool, phi: float, phi_dot: float, x: float, v: float,
                          force: float) -> float:
@@ -559,12 +606,14 @@ class RegraspController:
             a = lim.project(a, x, v, phi, phi_dot, kinetic_torque(self.bar.nu, force, phi_dot))
         return a
 
-    def _catch_ahead(self, phi_d: float) -> bool:
+    def _catch_ahead(self, t: float, phi_d: float) -> bool:
         """The rolled-forward state enters the goal ellipse within the gripper's response
         d + tau (between two samples: the segment's closest point)."""
         cfg, model, rows = self.cfg, self.gripper, self._ahead
-        stride = window(model)[0]
-        lead = math.ceil((model.delay + model.tau) / (stride * cfg.control_period_s) - 1e-9)
+        stride, period = window(model)[0], cfg.control_period_s
+        # the rollout's samples count from its own time (_planned_force): d + tau from t
+        reach = model.delay + model.tau + (t - self._ahead_t)
+        lead = math.ceil(reach / (stride * period) - 1e-9)
         w, eps2 = cfg.velocity_weight_s, self._tolerance * self._tolerance
         for (p0, v0, _, _), (p1, v1, _, _) in itertools.pairwise(rows[:lead + 1]):
             e0, de = wrap(p0 - phi_d), wrap(p1 - p0)

@@ -121,11 +121,13 @@ class ForceModel:
             self._lag.step(float(command))
 
 
-def required_command(model: ForceModel, bounds: list[float], step: float) -> float:
+def required_command(model: ForceModel, bounds: list[float], step: float,
+                     lead: float = 0.0) -> float:
     """The least constant command whose modelled actual force stays above ``bounds``, N.
 
-    ``bounds[j]`` is the bound at ``j * step`` s after t + d (j >= 1; ``bounds[0]``, at
-    t + d itself, is beyond this command's reach). Held from t + d, a command u gives
+    ``bounds[j]`` is the bound at ``j * step - lead`` s after t + d (``lead`` >= 0: a
+    rollout made earlier, or sampled from before t + d); those at or before t + d are
+    beyond this command's reach and skipped. Held from t + d, a command u gives
     y(s) = u + (y_d - u) exp(-s / tau), so y(s_j) >= B_j needs
     ``u >= y_d + (B_j - y_d) / (1 - exp(-s_j / tau))``: the lag's inverse, for a bound
     above y_d (a rising demand: more than the bound, early) and below it (a falling one:
@@ -136,7 +138,10 @@ def required_command(model: ForceModel, bounds: list[float], step: float) -> flo
     y_d, tau = model.at_effect(), model.tau
     need = 0.0
     for j in range(1, len(bounds)):
-        gain = 1.0 / (1.0 - math.exp(-j * step / tau)) if tau > 0.0 else 1.0
+        s_j = j * step - lead
+        if s_j <= 1e-12:
+            continue
+        gain = 1.0 / (1.0 - math.exp(-s_j / tau)) if tau > 0.0 else 1.0
         need = max(need, y_d + (bounds[j] - y_d) * gain)
     return need
 
@@ -184,7 +189,8 @@ Accel = Callable[[float, float, float, float, float], float]
 
 def look_ahead(bar: BarParams, phi: float, phi_dot: float, x: float, v: float,
                accel: Accel, force: float, step: float, samples: int, physical: bool,
-               margin: float, limit: float) -> list[tuple[float, float, float, float]]:
+               margin: float, limit: float,
+               reach: float = math.inf) -> list[tuple[float, float, float, float]]:
     """The bar rolled forward under the controller's coming accelerations.
 
     ``accel(t, phi, phi_dot, x, v)`` is the pivot acceleration the controller would command
@@ -192,7 +198,10 @@ def look_ahead(bar: BarParams, phi: float, phi_dot: float, x: float, v: float,
     ``force`` (the modelled actual force, N per jaw), eq. (5), and follows eq. (3)
     (semi-implicit Euler, ``step`` s). Returns ``samples + 1`` tuples ``(phi, phi_dot, a,
     bound)`` from now, ``bound`` the eq. (11) force of ``grip.swing_force`` for that state
-    and acceleration (N per jaw, at most ``limit``).
+    and acceleration (N per jaw, at most ``limit``). ``reach`` (m/s^2): the |a| the arm
+    realised when it last fell short of a command (``RegraspController._arm_reach``);
+    where ``|a|`` exceeds it the bound covers both ends of [reach, |a|] (eq. 11's norm is
+    of an affine function of a, so convex in a: the ends bound the interval).
     """
     out = []
     t = 0.0
@@ -200,6 +209,9 @@ def look_ahead(bar: BarParams, phi: float, phi_dot: float, x: float, v: float,
         a = accel(t, phi, phi_dot, x, v)
         bound = grip.swing_force(bar, phi, phi_dot, a, physical, margin, force, limit,
                                  iterations=1)
+        if abs(a) > reach:
+            bound = max(bound, grip.swing_force(bar, phi, phi_dot, math.copysign(reach, a),
+                                                physical, margin, force, limit, iterations=1))
         out.append((phi, phi_dot, a, bound))
         tau = kinetic_torque(bar.nu, force, phi_dot)
         phi_dot += angular_acceleration(bar, phi, a, tau) * step
@@ -213,9 +225,10 @@ def look_ahead(bar: BarParams, phi: float, phi_dot: float, x: float, v: float,
 def window(model: ForceModel) -> tuple[int, int, int]:
     """The rollout for ``model``: (periods per sample, samples, sample index of t + d).
 
-    The rollout reaches t + d + 3 tau + one period in at most :data:`MAX_SAMPLES` samples.
+    The rollout reaches t + d + 3 tau + one period in at most :data:`MAX_SAMPLES` samples,
+    plus one stride: it is read until a stride old (``RegraspController._planned_force``).
     """
     span = model.delay_steps + math.ceil(WINDOW_TAUS * model.tau / model.period - 1e-9) + 1
     stride = max(1, math.ceil(span / MAX_SAMPLES))
-    samples = math.ceil(span / stride)
+    samples = math.ceil((span + stride - 1) / stride)
     return stride, samples, model.delay_steps // stride
