@@ -23,22 +23,34 @@
       brake_deceleration: 10.0    # m/s^2, safe state: horizontal braking of the pivot
       max_normal_force: 100.0     # N per jaw, gripper limit (commands are clipped to it)
       # The gripper as an actuator (swingup_sim.gripper; beyond the paper, whose gripper
-      # changes its force at once). Figures of a Robotiq 2F-85 (2F-85 & 2F-140 Instruction
-      # Manual, section 4 "Control" and section 6.1 "Specifications",
-      # https://assets.robotiq.com/website-assets/support_documents/document/online/2F-85_2F-140_TM_InstructionManual_HTML5_20190503.zip/2F-85_2F-140_TM_InstructionManual_HTML5/Content/4.%20Control.htm):
-      # force set through one byte of its Modbus RTU registers (0x00..0xFF, min..max force),
-      # grip force 20-235 N, closing speed 20-150 mm/s. Derived here, not published:
-      # - delay: one Modbus RTU write of the force register and one status read at 115200
-      #   baud are ~15 + ~10 bytes of 11 bits each (~2.4 ms), plus the gripper's own cycle:
-      #   4 ms (the issue's floor is 2 ms);
-      # - tau: the force loop limits the motor current, which sets the force once the pads
-      #   have deformed; with rubber pads of ~30 N/mm on the bar at the top closing speed,
-      #   150 mm/s, the force rises at 4.5 kN/s, i.e. the 100 N clamp in ~22 ms; a first-order
-      #   lag that reaches 90 % of a 100 N step in that time has tau = 22 / 2.3 ~ 10 ms (the
-      #   issue's floor);
-      # - rate limit: the same 150 mm/s x 30 N/mm = 4500 N/s;
-      # - min force 0: the regrasp loosens the jaws below the datasheet's 20 N regulated
-      #   minimum (the swing needs a few N); a gripper that cannot would not regrasp at all.
+      # changes its force at once). Figures of a Robotiq 2F-85, checked (issue 13) against:
+      # [M] 2F-85 & 2F-140 Instruction Manual (HTML5, 2019-05-03), section 4 "Control",
+      # https://assets.robotiq.com/website-assets/support_documents/document/online/2F-85_2F-140_TM_InstructionManual_HTML5_20190503.zip/2F-85_2F-140_TM_InstructionManual_HTML5/Content/4.%20Control.htm
+      # and its Modbus RTU examples; [C] Robotiq 2-Finger Adaptive Gripper Instruction
+      # Manual (2016), 4.7.1 "Connection setup",
+      # https://manualshive.com/ru/manual/robotiq/2-finger-140/2-finger-140_instruction-manual_1471358-55.html
+      # Published there: the force is one byte of the output registers (0x00 minimum ..
+      # 0xFF maximum force, [M] byte 5), and it "fixes the maximum current sent to the
+      # motor while in motion" ([C] p. 42): a current limit, not a regulated force;
+      # Modbus RTU on RS-485 at 115200 bps, 8 data bits, 1 stop bit, no parity; "200 Hz is
+      # the usual speed when commanding / reading", commands at least 5 ms apart ([C]); a
+      # "go to" write is a 15-byte frame, its reply 8 bytes ([M] examples). Not found in
+      # what was searched, so approximate: the grip force range 20-235 N and closing speed
+      # 20-150 mm/s usually quoted from Robotiq's spec sheet (the speed only on a third
+      # party's page). Derived here, not published:
+      # - delay: the 15-byte write at 10 bits a byte (8N1) takes 1.3 ms, and it waits for
+      #   the gripper's 5 ms (200 Hz) cycle, 2.5 ms on average: 3.8 -> 4 ms (6.3 ms at
+      #   worst; the studies' 5 ms covers most of it; the issue's floor is 2 ms). The 200 Hz
+      #   sampling itself (a new setpoint at most every 5 ms) is not modelled;
+      # - rate limit: the force builds as the fingers squeeze at the closing speed until
+      #   the current limit; rubber pads of ~30 N/mm (assumed, not published) at 150 mm/s
+      #   give 4500 N/s, the 100 N clamp in ~22 ms;
+      # - tau: the first-order lag that reaches 90 % of a step in those ~22 ms,
+      #   tau = 22 ms / ln(10) ~ 10 ms (the issue's floor);
+      # - min force 0: the regrasp loosens the jaws below the 20 N regulated minimum (the
+      #   swing needs a few N), which a 2F-85 cannot: the model takes its bus and its
+      #   speed, not its control law. Its one-byte force setting (~0.8 N a count over
+      #   20-235 N) is not modelled either.
       gripper: lag                # lag (the actuator above) | ideal (the paper's instant force)
       gripper_tau_s: 0.01         # s, first-order time constant of the force response
       gripper_delay_s: 0.004      # s, transport delay of the command (whole physics substeps)
