@@ -260,7 +260,8 @@ def run_regrasp(
     :data:`OUTCOMES`, ``reason_code`` (why: the name of a ``swingup_controller.outcome.Reason``),
     ``kind`` (that code's label in :data:`LABELS`), ``reason`` (the planner's or the
     controller's words), ``pitch_deg``, ``pivot_x_m`` (start), ``catch_time_s`` (from the
-    impact), ``peak_pivot_acceleration_m_s2`` (largest commanded |a|),
+    request: the impact's start on the paper's gripper; through a lagging one the jaws
+    open first), ``peak_pivot_acceleration_m_s2`` (largest commanded |a|),
     ``peak_realised_acceleration_m_s2`` (largest |a| the arm realised, per period),
     ``final_error_deg`` (true theta - theta_d at the end, wrapped), ``final_theta_dot_rad_s``,
     ``linear_slip_steps``, ``peak_joint_speed_ratio`` and ``peak_joint_effort_ratio`` (the
