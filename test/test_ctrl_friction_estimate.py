@@ -90,11 +90,16 @@ def test_min_work_is_validated(bad):
 # -- the controller --------------------------------------------------------------------------
 
 
-def _run(pair: tuple[float, float], nu_error: float, learn: bool) -> dict:
+def _run(pair: tuple[float, float], nu_error: float, learn: bool,
+         ideal_gripper: bool = False) -> dict:
     imp = Imperfections(seed=4, nu_error=nu_error)
     cfg = dataclasses.replace(calibrated(ControllerConfig(), imp), friction_learning=learn)
-    return run_regrasp(D(pair[0]), D(pair[1]), None, ctrl_cfg=cfg, imperfections=imp,
-                       estimator=True)
+    sim_cfg = None
+    if ideal_gripper:  # the paper's instant force, planned for as such
+        cfg = dataclasses.replace(cfg, gripper_tau_s=0.0, gripper_delay_s=0.0)
+        sim_cfg = SimConfig(gripper="ideal")
+    return run_regrasp(D(pair[0]), D(pair[1]), None, ctrl_cfg=cfg, sim_cfg=sim_cfg,
+                       imperfections=imp, estimator=True)
 
 
 def test_a_bar_file_with_half_the_friction_still_reaches_the_goal():
@@ -109,10 +114,12 @@ def test_a_bar_file_with_half_the_friction_still_reaches_the_goal():
 
 def test_a_bar_file_with_twice_the_friction_stops_at_the_goal():
     # The controller believes nu is twice the plant's: its bleed is half what the excess
-    # needs, and the bar stops 1.85 deg past the goal.
-    without = _run((-120.0, 20.0), 1.0, learn=False)
+    # needs, and on the paper's gripper the bar stops 1.85 deg past the goal. (On the
+    # default gripper this pair is caught on its first pass, before any turning point, and
+    # so is every other pair of the 30 deg grid but one, which turns over the top.)
+    without = _run((-120.0, 20.0), 1.0, learn=False, ideal_gripper=True)
     assert without["reason_code"] == "INACCURATE"
-    learned = _run((-120.0, 20.0), 1.0, learn=True)
+    learned = _run((-120.0, 20.0), 1.0, learn=True, ideal_gripper=True)
     assert learned["outcome"] == "success", learned["reason"]
     assert abs(learned["final_error_deg"]) <= 0.5
     assert learned["nu_ratio_measured"] == pytest.approx(0.5, rel=0.05)

@@ -1,5 +1,5 @@
 """The whole graph on a full ROS 2 Jazzy install: ``ros2 launch swingup_bringup
-swingup.launch.py [friction:=false] [ideal_arm:=true]``.
+swingup.launch.py [friction:=false] [ideal_arm:=true] [ideal_gripper:=true] [control_dt:=0.002]``.
 
 Every node, its package, executable and parameter files come from the one table,
 ``swingup_bringup.nodes`` (which ``scripts/demo`` and ``scripts/<node>`` read too, through
@@ -11,7 +11,10 @@ the simulator (``sim.limits: none``) *and* the controller's law and planner that
 (``controller.arm_limits: none``), as ``scripts/demo --ideal-arm``. ``control_dt:=0.002``
 runs the whole graph at 500 Hz (the simulator's ``sim.control_dt`` and the controller's
 ``controller.control_period_s`` together, ``nodes.rate_overrides``), as
-``scripts/demo --control-dt 0.002``.
+``scripts/demo --control-dt 0.002``. ``ideal_gripper:=true``
+is its ``ideal_gripper`` profile: the paper's instant gripper force in the simulator
+(``sim.gripper: ideal``) *and* a controller that plans for no lag and no delay, as
+``scripts/demo --ideal-gripper``.
 """
 
 from pathlib import Path
@@ -27,6 +30,7 @@ from swingup_bringup.nodes import (
     NODES,
     arm_profiles,
     friction_profiles,
+    gripper_profiles,
     overrides,
     rate_overrides,
 )
@@ -38,7 +42,8 @@ def _config(file: str) -> str:
 
 def _nodes(context, *_args, **_kwargs) -> list:
     profiles = (*friction_profiles(LaunchConfiguration("friction").perform(context)),
-                *arm_profiles(LaunchConfiguration("ideal_arm").perform(context)))
+                *arm_profiles(LaunchConfiguration("ideal_arm").perform(context)),
+                *gripper_profiles(LaunchConfiguration("ideal_gripper").perform(context)))
     actions = []
     for name, spec in NODES.items():
         parameters: list = [_config(f) for f in spec.files]
@@ -64,5 +69,9 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("control_dt", default_value="",
                               description="control period of the whole graph, s (0.002: "
                                           "500 Hz, 0.008: 125 Hz); empty: the shipped 1 ms"),
+        DeclareLaunchArgument("ideal_gripper", default_value="false",
+                              description="true: the paper's instant gripper force in the "
+                                          "simulator (sim.gripper ideal) and a controller "
+                                          "that plans for no gripper lag or delay"),
         OpaqueFunction(function=_nodes),
     ])

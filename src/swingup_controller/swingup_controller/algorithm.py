@@ -47,6 +47,7 @@ band ``bar`` is the file's object itself, so the commands are exactly the file's
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -56,12 +57,20 @@ from swingup_controller import energy_law, grip
 from swingup_controller.config import ControllerConfig
 from swingup_controller.friction_estimate import FrictionEstimate
 from swingup_controller.goal import distance_ahead, in_ellipse
+from swingup_controller.grip_ahead import (
+    ForceModel,
+    bleed_command,
+    look_ahead,
+    required_command,
+    window,
+)
 from swingup_controller.impact import impact_acceleration, impact_periods, impulse_scale
 from swingup_controller.limits import ArmLimiter, envelope
 from swingup_controller.outcome import Reason
 from swingup_core.bar import (
     BarParams,
     angular_acceleration,
+    drive_torque,
     energy,
     goal_energy,
     sign,
@@ -85,6 +94,9 @@ FRICTION_MIN_WORK = 0.005
 #: The measured nu is bounded to this factor of the bar file's either way: a plant with no
 #: friction (sim.friction_enabled false) measures ~0, and BarParams needs nu > 0.
 FRICTION_RATIO_BOUND = 20.0
+#: Through a lagging gripper on the ideal arm the impact starts once the jaws' modelled
+#: kinetic drag is at most this fraction of its drive torque (``RegraspController._released``).
+RELEASE_DRAG = 0.25
 
 
 class Phase(IntEnum):
@@ -162,6 +174,7 @@ class Record:
     # measured), and whether the swing then planned with it
     nu_ratio_measured: float = math.nan
     nu_learned: bool = False
+    peak_swing_force: float = 0.0  # N per jaw, largest force commanded in IMPACT and SWING
 
 
 def _default(value: float | None, fallback: float) -> float:
@@ -189,6 +202,9 @@ class RegraspController:
         self._last_key: tuple[int, int] | None = None
         self._last_cmd = Command(0.0, 0.0, Phase.IDLE)
         self.limiter: ArmLimiter | None = None
+        #: The controller's model of its gripper (``grip_ahead``); inactive: the paper's.
+        self.gripper = ForceModel(cfg.gripper_tau_s, cfg.gripper_delay_s,
+                                  cfg.control_period_s, cfg.max_normal_force)
 
     def _reset_episode_state(self) -> None:
         self.bar = self.bar_file
@@ -198,6 +214,7 @@ class RegraspController:
         self._started = False
         self._start_step = -1
         self._t_start = math.nan
+        self._t_impact = math.nan
         self._t_catch = math.nan
         self._last_step = -1
         self._last_t = math.nan
@@ -210,6 +227,11 @@ class RegraspController:
         self._clamp_force = self.cfg.max_normal_force
         self._last_velocity = math.nan  # m/s, the pivot's, in the state answered last
         self._reach = math.inf  # |a| the arm realised when it fell short of the command
+        # the look-ahead's rollout (grip_ahead.look_ahead) ...
+        self._ahead: list[tuple[float, float, float, float]] = []
+        self._ahead_t = math.nan  # ... made at this time, s ...
+        self._ahead_reach = math.inf  # ... for this shortfall of the arm (_arm_reach)
+        self._phi_d = self._e_goal = math.nan
 
     # -- commands from outside -----------------------------------------------------------
 
@@ -354,7 +376,9 @@ class RegraspController:
         est = self._friction
         if est is None or state.episode != self._goal.episode:
             return
-        force = self._last_cmd.normal_force if state.step > self._start_step else 0.0
+        # The jaws' mean actual force over the period just ended, as the gripper model
+        # knows it (the command itself with the paper's gripper): what did the work.
+        force = self.gripper.applied if state.step > self._start_step else 0.0
         if not est.observe(state.phi, state.phi_dot, state.pivot_velocity, force,
                            self.cfg.control_period_s):
             return
@@ -398,8 +422,11 @@ class RegraspController:
         goal = self._goal
         assert goal is not None
         self._started = True
+        self.gripper.reset(self.cfg.max_normal_force)  # the plant's reset: held at the max
         self._start_step = int(state.step)
         self._t_start = float(state.t)
+        # The paper's gripper releases the bar at once: the impact starts now.
+        self._t_impact = math.nan if self.gripper.active else self._t_start
         self._last_step, self._last_t = int(state.step), float(state.t)
         if abs(wrap(state.psi - goal.pitch)) > PITCH_TOLERANCE:
             # No code of its own in RegraspOutcome: OTHER (nothing moved yet).
@@ -412,6 +439,7 @@ class RegraspController:
         self._impact_periods = impact_periods(cfg.impact_duration_s, cfg.control_period_s)
         self._impact_accel = impact_acceleration(self._impact, state.phi, phi_d) * (
             impulse_scale(cfg.impact_duration_s, cfg.control_period_s))
+        self._phi_d, self._e_goal = phi_d, goal_energy(self.bar, phi_d)
 
     def _check_timeout(self, state: PlantState) -> None:
         # Half a period of slack: sim times are sums of periods, not exact multiples.
@@ -436,15 +464,49 @@ class RegraspController:
         return wrap(self._goal.theta_goal + state.psi)
 
     def _impact_step(self, state: PlantState) -> Command:
-        """Line 5: a(0) = delta g for Delta t, with the eq. (11) grip so the bar is released."""
+        """Line 5: a(0) = delta g for Delta t, with the eq. (11) grip so the bar is released.
+
+        Through a lagging gripper the jaws open late (from the reset's clamp), so Delta t
+        does not count from the first step (a departure from line 5); from when depends on
+        what binds the arm (:meth:`_released`):
+
+        - with the arm's limits (the limiter): from breakaway, the step the modelled actual
+          force falls below what holds the bar against the kick (|tau_t| / 2 gamma,
+          eq. 6), kicking from the first step. The speed-capped law needs that running
+          start: held still until the jaws were open, the 20 ms / 5 ms gripper's first
+          paper case no longer finished in the planner's model (timeout; every threshold
+          of 0.05 to 0.45 tried), and it does with the kick from the first step;
+        - on the ideal arm (no limiter), whose travel only the planner checks: the pivot
+          is held still until the jaws' kinetic drag 2 nu f_N (eq. 5) is at most
+          :data:`RELEASE_DRAG` of the kick's |tau_t| (eq. 3), and Delta t counts from
+          there. A kick on a held bar only spends travel (the bar turns with the
+          gripper), and from breakaway to there the drag still brakes the bar: timed from
+          breakaway, the kick left the paper's first case at 65 % of the ideal gripper's
+          speed, the law made up for it with pivot travel, and the swing needed 0.777 m
+          where the arm has 0.745 m (TRAVEL); this way 0.714 m, caught at 0.358 s.
+        """
         if not self._started:
             return self._hold(state, Phase.IMPACT)
+        if math.isnan(self._t_impact) and self._released(state):
+            self._t_impact = float(state.t)
         period = self.cfg.control_period_s
-        if state.t - self._t_start >= (self._impact_periods - 0.5) * period:
+        if state.t - self._t_impact >= (self._impact_periods - 0.5) * period:
             self.phase = Phase.SWING
             return self._swing_step(state)
-        a = self._limited(state, self._impact_accel, self._grip)
-        return self._swing_command(state, a, Phase.IMPACT)
+        if math.isnan(self._t_impact) and self.limiter is None:
+            a = 0.0  # the ideal arm waits for the release
+        else:
+            a = self._limited(state, self._impact_accel, self._force_now())
+        return self._command(a, self._swing_grip(state, a), Phase.IMPACT)
+
+    def _released(self, state: PlantState) -> bool:
+        """The modelled jaws have let the bar go far enough for Delta t to start
+        (:meth:`_impact_step`): below the kick's breakaway force with the arm's limits,
+        below :data:`RELEASE_DRAG` of its drive torque in drag on the ideal arm."""
+        tau_t = abs(drive_torque(self.bar, state.phi, self._impact_accel))
+        if self.limiter is not None:
+            return self.gripper.now <= tau_t / (2.0 * self.bar.gamma)
+        return self.gripper.now <= RELEASE_DRAG * tau_t / (2.0 * self.bar.nu)
 
     def _swing_step(self, state: PlantState) -> Command:
         """Lines 6-10: the energy law until the state enters the goal ellipse."""
@@ -459,18 +521,40 @@ class RegraspController:
             a = energy_law.swing_acceleration(
                 self.bar, self._gain, state.phi, state.phi_dot, e_goal, 0.0, False, 1.0,
                 self.cfg.accel_limit)
-            return self._swing_command(state, self._limited(state, a, self._grip), Phase.SWING)
-        return self._compensated_step(state, phi_d, e_goal)
+            a = self._limited(state, a, self._force_now())
+            force = self._swing_grip(state, a)
+        else:
+            a, force = self._compensated_step(state, phi_d, e_goal)
+        if self._ahead and self._catch_ahead(state.t, phi_d):
+            # Line 11 ahead of the gripper: the clamp lands as the bar reaches the goal.
+            return self._enter_catch(state, phi_d)
+        return self._command(a, force, Phase.SWING)
 
-    def _compensated_step(self, state: PlantState, phi_d: float, e_goal: float) -> Command:
-        """Eq. (18) aimed at E* with one-sided friction compensation and the bleed."""
+    def _compensated_step(self, state: PlantState, phi_d: float,
+                          e_goal: float) -> tuple[float, float]:
+        """Eq. (18) aimed at E* with one-sided friction compensation and the bleed: the
+        acceleration and the force."""
         cfg = self.cfg
         dist = distance_ahead(state.phi, state.phi_dot, phi_d)
         target = energy_law.target_energy(e_goal, self._bias, dist, cfg.bleed_window_rad)
         bleed = 0.0
+        model = self.gripper
         if dist <= cfg.bleed_window_rad:
             excess = energy(self.bar, state.phi, state.phi_dot) - e_goal
-            bleed = min(energy_law.bleed_force(excess, dist, self.bar.nu), cfg.max_normal_force)
+            bleed = (bleed_command(model, excess, dist, abs(state.phi_dot), self.bar.nu,
+                                   cfg.max_normal_force) if model.active else
+                     min(energy_law.bleed_force(excess, dist, self.bar.nu),
+                         cfg.max_normal_force))
+        if model.active:
+            # The friction to cancel is the jaws' actual force (grip_ahead), not the command.
+            actual = self.gripper.during()
+            a = energy_law.swing_acceleration(
+                self.bar, self._gain, state.phi, state.phi_dot, target,
+                max(0.0, actual - bleed), True, cfg.compensation_cos_min, cfg.accel_limit)
+            a = self._limited(state, a, actual)
+            self._grip = self._planned_force(state, a)
+            self._force = max(self._grip, bleed)
+            return a, self._force
         grip_force = self._grip
         for _ in range(2):  # the grip force depends on a, a on the force to compensate
             a = energy_law.swing_acceleration(
@@ -483,7 +567,7 @@ class RegraspController:
                 a = limited
                 grip_force = self._grip = self._swing_force(state, a, bleed, iterations=1)
         self._force = max(grip_force, bleed)
-        return self._command(a, self._force, Phase.SWING)
+        return a, self._force
 
     def _swing_force(self, state: PlantState, a: float, floor: float = 0.0,
                      iterations: int = 2) -> float:
@@ -511,9 +595,99 @@ class RegraspController:
                                cfg.grip_margin, force, cfg.max_normal_force, floor, 1)
         return max(force, end)
 
-    def _swing_command(self, state: PlantState, a: float, phase: Phase) -> Command:
-        self._grip = self._force = self._swing_force(state, a)
-        return self._command(a, self._force, phase)
+    def _swing_grip(self, state: PlantState, a: float) -> float:
+        """Line 9's force for acceleration ``a``: eq. (11) now (the paper's gripper), or
+        planned ahead of the gripper's lag and delay (``grip_ahead``)."""
+        force = (self._planned_force(state, a) if self.gripper.active
+                 else self._swing_force(state, a))
+        self._grip = self._force = force
+        return force
+
+    def _force_now(self) -> float:
+        """The force the jaws press in the coming period, as the controller knows it: the
+        last command (the paper's gripper) or its gripper model's."""
+        return self.gripper.during() if self.gripper.active else self._grip
+
+    def _planned_force(self, state: PlantState, a: float) -> float:
+        """The command that keeps the actual force above eq. (11) through the gripper's lag
+        and delay, for the controller's own coming accelerations (``grip_ahead``), N.
+
+        The look-ahead is rolled out once per sample step (``window``'s stride of control
+        periods) and read shifted by its age in between: its samples are that far apart
+        anyway, and a rollout every period cost the controller ~7x the paper's gripper's
+        step. It is rolled out afresh whenever the arm's shortfall (``_arm_reach``)
+        changes, so a plant that stops doing what it is told is planned for at once."""
+        cfg, model = self.cfg, self.gripper
+        period = cfg.control_period_s
+        stride, samples, at_d = window(model)
+        age = round((state.t - self._ahead_t) / period) if self._ahead else stride
+        if age >= stride or age < 0 or self._ahead_reach != self._reach:
+            self._look_ahead(state, a, stride, samples)
+            age = 0
+        bounds = [row[3] for row in self._ahead[at_d:]]
+        lead = age * period + model.delay - at_d * stride * period
+        command = required_command(model, bounds, stride * period, lead)
+        return min(command, cfg.max_normal_force)
+
+    def _look_ahead(self, state: PlantState, a: float, stride: int, samples: int) -> None:
+        """Roll the bar forward from ``state`` under ``a`` now and the accelerations to come
+        (``grip_ahead.look_ahead``), and keep the rollout with its time."""
+        cfg, lim = self.cfg, self.limiter
+        force = self.gripper.during()
+        impact_left = (cfg.impact_duration_s - 0.5 * cfg.control_period_s
+                       - (state.t - self._t_impact)) if math.isfinite(self._t_impact) else math.inf
+
+        def accel(t: float, phi: float, phi_dot: float, x: float, v: float) -> float:
+            if t == 0.0:
+                return a
+            return self._predicted_accel(t < impact_left, phi, phi_dot, x, v, force)
+
+        self._ahead = look_ahead(
+            self.bar, state.phi, state.phi_dot, lim.x if lim is not None else 0.0,
+            state.pivot_velocity, accel, force, stride * cfg.control_period_s, samples,
+            cfg.physical_slip, cfg.grip_margin, cfg.max_normal_force, self._reach)
+        self._ahead_t, self._ahead_reach = float(state.t), self._reach
+
+    def _predicted_accel(self, impact: bool, phi: float, phi_dot: float, x: float, v: float,
+                         force: float) -> float:
+        """The acceleration the controller would command in that state (the impact, or the
+        law of this regrasp), through the arm's limits at that pivot position, m/s^2."""
+        cfg = self.cfg
+        if impact and self.phase == Phase.IMPACT:
+            a = self._impact_accel
+        elif cfg.law == "paper":
+            a = energy_law.swing_acceleration(self.bar, self._gain, phi, phi_dot, self._e_goal,
+                                              0.0, False, 1.0, cfg.accel_limit)
+        else:
+            dist = distance_ahead(phi, phi_dot, self._phi_d)
+            target = energy_law.target_energy(self._e_goal, self._bias, dist,
+                                              cfg.bleed_window_rad)
+            a = energy_law.swing_acceleration(self.bar, self._gain, phi, phi_dot, target,
+                                              force, True, cfg.compensation_cos_min,
+                                              cfg.accel_limit)
+        lim = self.limiter
+        if lim is not None:
+            a = lim.project(a, x, v, phi, phi_dot, kinetic_torque(self.bar.nu, force, phi_dot))
+        return a
+
+    def _catch_ahead(self, t: float, phi_d: float) -> bool:
+        """The rolled-forward state enters the goal ellipse within the gripper's response
+        d + tau (between two samples: the segment's closest point)."""
+        cfg, model, rows = self.cfg, self.gripper, self._ahead
+        stride, period = window(model)[0], cfg.control_period_s
+        # the rollout's samples count from its own time (_planned_force): d + tau from t
+        reach = model.delay + model.tau + (t - self._ahead_t)
+        lead = math.ceil(reach / (stride * period) - 1e-9)
+        w, eps2 = cfg.velocity_weight_s, self._tolerance * self._tolerance
+        for (p0, v0, _, _), (p1, v1, _, _) in itertools.pairwise(rows[:lead + 1]):
+            e0, de = wrap(p0 - phi_d), wrap(p1 - p0)
+            w0, dw = w * v0, w * (v1 - v0)
+            span = de * de + dw * dw
+            s = min(1.0, max(0.0, -(e0 * de + w0 * dw) / span)) if span > 0.0 else 0.0
+            e, ww = e0 + s * de, w0 + s * dw
+            if e * e + ww * ww <= eps2:
+                return True
+        return False
 
     def _enter_catch(self, state: PlantState, phi_d: float) -> Command:
         self.phase = Phase.CATCH
@@ -580,9 +754,13 @@ class RegraspController:
         a = grip.brake_acceleration(v, self._decel, self.cfg.control_period_s)
         if phase != Phase.IDLE and self._goal is not None and state.episode == self._goal.episode:
             a = self._limited(state, a, self._clamp_force)
+        self.gripper.commit(self._clamp_force)
         return Command(a, self._clamp_force, phase)
 
     def _command(self, a: float, force: float, phase: Phase) -> Command:
+        self.gripper.commit(force)
+        if phase in (Phase.IMPACT, Phase.SWING):
+            self.record.peak_swing_force = max(self.record.peak_swing_force, force)
         lim = self.limiter
         if lim is not None:
             self.record.predicted_speed_ratio = tuple(lim.peak_speed)

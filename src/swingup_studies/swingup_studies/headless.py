@@ -108,7 +108,8 @@ FIELDS = (
     "pivot_x_m", "catch_time_s", "peak_pivot_acceleration_m_s2",
     "peak_realised_acceleration_m_s2", "final_error_deg", "final_theta_dot_rad_s",
     "linear_slip_steps", "peak_joint_speed_ratio", "peak_joint_effort_ratio", "limiting_joint",
-    "nu_ratio_measured", "sim_time_s", "estimator", "reason_code",
+    "nu_ratio_measured", "peak_swing_force_n", "min_grip_ratio", "sim_time_s", "estimator",
+    "reason_code",
 )
 
 #: The extra columns of a row with ``identify``: the identified bar with its 1-sigma, the
@@ -319,15 +320,19 @@ def run_regrasp(
     :data:`OUTCOMES`, ``reason_code`` (why: the name of a ``swingup_controller.outcome.Reason``),
     ``kind`` (that code's label in :data:`LABELS`), ``reason`` (the planner's or the
     controller's words), ``pitch_deg``, ``pivot_x_m`` (start), ``catch_time_s`` (from the
-    impact), ``peak_pivot_acceleration_m_s2`` (largest commanded |a|),
+    request: the impact's start on the paper's gripper; through a lagging one the jaws
+    open first), ``peak_pivot_acceleration_m_s2`` (largest commanded |a|),
     ``peak_realised_acceleration_m_s2`` (largest |a| the arm realised, per period),
     ``final_error_deg`` (true theta - theta_d at the end, wrapped), ``final_theta_dot_rad_s``,
     ``linear_slip_steps``, ``peak_joint_speed_ratio`` and ``peak_joint_effort_ratio`` (the
     largest peak |joint velocity| / URDF velocityLimit and |joint torque| / effortLimit of the
     arm joints: 1.0 is the limit), ``limiting_joint`` (the arm joint with the largest of
     those ratios; ``Simulator.stats``), ``nu_ratio_measured`` (the controller's measured nu /
-    its bar file's, ``Record.nu_ratio_measured``), ``sim_time_s``, ``estimator``. Values that do not
-    apply are NaN (``limiting_joint``: empty).
+    its bar file's, ``Record.nu_ratio_measured``), ``peak_swing_force_n`` (the largest per-jaw
+    force commanded in the impact and the swing), ``min_grip_ratio`` (the least linear capacity
+    2 mu f_N of the jaws' *actual* force over the grip reaction, over the run's substeps:
+    below 1 is linear slip; ``RunStats.min_grip_ratio``), ``sim_time_s``, ``estimator``.
+    Values that do not apply are NaN (``limiting_joint``: empty).
     """
     bar = bar if bar is not None else BarParams()
     sim_cfg = sim_cfg if sim_cfg is not None else SimConfig()
@@ -397,6 +402,8 @@ def run_regrasp(
         "linear_slip_steps": true.linear_slip_count,
         "nu_ratio_measured": rec.nu_ratio_measured,
         **limit_figures(sim.stats),
+        "peak_swing_force_n": rec.peak_swing_force,
+        "min_grip_ratio": sim.stats.min_grip_ratio,
         "sim_time_s": true.t,
     }
     if phase == Phase.DONE:
