@@ -205,6 +205,14 @@ class RegraspController:
         #: The controller's model of its gripper (``grip_ahead``); inactive: the paper's.
         self.gripper = ForceModel(cfg.gripper_tau_s, cfg.gripper_delay_s,
                                   cfg.control_period_s, cfg.max_normal_force)
+        #: The same gripper with its delay rounded *down* to whole periods, when it is not
+        #: a whole number of them (4 ms at 125 Hz): the model above rounds it up, which is
+        #: late for a falling command (the plant lowers the force up to a period before the
+        #: model says), so the grip is also planned through this one (``_planned_force``).
+        floor = math.floor(cfg.gripper_delay_s / cfg.control_period_s + 1e-9)
+        self._early = (ForceModel(cfg.gripper_tau_s, floor * cfg.control_period_s,
+                                  cfg.control_period_s, cfg.max_normal_force)
+                       if floor != self.gripper.delay_steps else None)
 
     def _reset_episode_state(self) -> None:
         self.bar = self.bar_file
@@ -422,7 +430,8 @@ class RegraspController:
         goal = self._goal
         assert goal is not None
         self._started = True
-        self.gripper.reset(self.cfg.max_normal_force)  # the plant's reset: held at the max
+        for model in self._gripper_models:  # the plant's reset: held at the max
+            model.reset(self.cfg.max_normal_force)
         self._start_step = int(state.step)
         self._t_start = float(state.t)
         # The paper's gripper releases the bar at once: the impact starts now.
@@ -619,14 +628,17 @@ class RegraspController:
         changes, so a plant that stops doing what it is told is planned for at once."""
         cfg, model = self.cfg, self.gripper
         period = cfg.control_period_s
-        stride, samples, at_d = window(model)
+        stride, samples, _ = window(model)
         age = round((state.t - self._ahead_t) / period) if self._ahead else stride
         if age >= stride or age < 0 or self._ahead_reach != self._reach:
             self._look_ahead(state, a, stride, samples)
             age = 0
-        bounds = [row[3] for row in self._ahead[at_d:]]
-        lead = age * period + model.delay - at_d * stride * period
-        command = required_command(model, bounds, stride * period, lead)
+        command = 0.0
+        for m in self._gripper_models:
+            at = m.delay_steps // stride
+            bounds = [row[3] for row in self._ahead[at:]]
+            lead = age * period + m.delay - at * stride * period
+            command = max(command, required_command(m, bounds, stride * period, lead))
         return min(command, cfg.max_normal_force)
 
     def _look_ahead(self, state: PlantState, a: float, stride: int, samples: int) -> None:
@@ -634,7 +646,8 @@ class RegraspController:
         (``grip_ahead.look_ahead``), and keep the rollout with its time."""
         cfg, lim = self.cfg, self.limiter
         force = self.gripper.during()
-        impact_left = (cfg.impact_duration_s - 0.5 * cfg.control_period_s
+        # The impact as _impact_step runs it: whole periods (impact.impact_periods).
+        impact_left = ((self._impact_periods - 0.5) * cfg.control_period_s
                        - (state.t - self._t_impact)) if math.isfinite(self._t_impact) else math.inf
 
         def accel(t: float, phi: float, phi_dot: float, x: float, v: float) -> float:
@@ -754,11 +767,19 @@ class RegraspController:
         a = grip.brake_acceleration(v, self._decel, self.cfg.control_period_s)
         if phase != Phase.IDLE and self._goal is not None and state.episode == self._goal.episode:
             a = self._limited(state, a, self._clamp_force)
-        self.gripper.commit(self._clamp_force)
+        self._commit(self._clamp_force)
         return Command(a, self._clamp_force, phase)
 
+    @property
+    def _gripper_models(self) -> tuple[ForceModel, ...]:
+        return (self.gripper,) if self._early is None else (self.gripper, self._early)
+
+    def _commit(self, force: float) -> None:
+        for model in self._gripper_models:
+            model.commit(force)
+
     def _command(self, a: float, force: float, phase: Phase) -> Command:
-        self.gripper.commit(force)
+        self._commit(force)
         if phase in (Phase.IMPACT, Phase.SWING):
             self.record.peak_swing_force = max(self.record.peak_swing_force, force)
         lim = self.limiter
