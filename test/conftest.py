@@ -95,6 +95,17 @@ class NodeProcess:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
+    def _dump_stacks(self) -> None:
+        """Every thread's Python and native stack, into the log (py-spy, in requirements)."""
+        spy = Path(sys.executable).with_name("py-spy")
+        if not spy.exists():
+            return
+        self._log.write("--- did not stop in time; stacks (py-spy dump --native) ---\n")
+        self._log.flush()
+        with contextlib.suppress(OSError, subprocess.TimeoutExpired):
+            subprocess.run([str(spy), "dump", "--native", "--pid", str(self.proc.pid)],
+                           stdout=self._log, stderr=subprocess.STDOUT, timeout=30)
+
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
         if self.proc.poll() is None:
             with contextlib.suppress(ProcessLookupError):
@@ -102,6 +113,7 @@ class NodeProcess:
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
+                self._dump_stacks()  # a hang is a race to find: say where it was
                 with contextlib.suppress(ProcessLookupError):
                     os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(5)
@@ -122,8 +134,11 @@ def nodes(tmp_path: Path) -> Iterator[callable]:
     yield start
     for node in reversed(started):
         node.stop()
-        sys.stderr.write(f"--- {node.name} log (last 30 lines) ---\n")
-        sys.stderr.write("\n".join(node.log_path.read_text().splitlines()[-30:]) + "\n")
+        lines = node.log_path.read_text().splitlines()
+        hung = next((i for i, line in enumerate(lines) if "did not stop in time" in line),
+                    len(lines))
+        sys.stderr.write(f"--- {node.name} log (last 30 lines, and any stack dump) ---\n")
+        sys.stderr.write("\n".join(lines[max(0, hung - 30):]) + "\n")
 
 
 def wait_for(predicate, timeout: float, step: float = 0.02) -> bool:

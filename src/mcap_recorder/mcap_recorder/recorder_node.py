@@ -924,7 +924,33 @@ class BagRecorder(Node):
 # --------------------------------------------------------------------------- main
 
 
-def _install_signal_handlers(stop: threading.Event) -> None:
+class SignalFlag:
+    """The main loop's stop flag, which a signal handler may set.
+
+    Not a :class:`threading.Event`: its ``set()`` takes the lock its ``wait()`` holds while
+    waking up, and Python runs a handler in the main thread wherever it is, so a signal
+    landing inside the loop's ``stop.wait(batch_period)`` deadlocked the recorder in
+    ``Event.set`` (caught by py-spy in ``test_signal_finalises_the_bag``, 1 run in ~35 on a
+    loaded machine). Here ``set()`` is one assignment and ``wait()`` a sleep, which a signal
+    does not cut short (PEP 475): the loop sees the flag within a ``batch_period``.
+    """
+
+    def __init__(self) -> None:
+        self._set = False
+
+    def set(self) -> None:
+        self._set = True
+
+    def is_set(self) -> bool:
+        return self._set
+
+    def wait(self, timeout: float) -> bool:
+        if not self._set:
+            time.sleep(timeout)
+        return self._set
+
+
+def _install_signal_handlers(stop: SignalFlag) -> None:
     """SIGINT/SIGTERM/SIGHUP end the spin loop; repeats are ignored while finalising."""
 
     def handler(signum: int, frame: Any) -> None:
@@ -945,7 +971,7 @@ def _make_executor(kind: str, context: Any = None) -> Any:
     return SingleThreadedExecutor(context=context)
 
 
-def spin_recorder(node: BagRecorder, stop: threading.Event) -> None:
+def spin_recorder(node: BagRecorder, stop: threading.Event | SignalFlag) -> None:
     """Run ``node`` until ``stop`` is set or its context shuts down (it is not finalised).
 
     Spins once per ``batch_period`` (services, timers), then takes the recorded messages
@@ -974,7 +1000,7 @@ def main(args: list[str] | None = None) -> int:
     in the main thread, between two calls) are so seen within a ``batch_period``; then
     finalises.
     """
-    stop = threading.Event()
+    stop = SignalFlag()
     _install_signal_handlers(stop)
     # rclpy's own handlers would shut the context down under our feet; we finalise first.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

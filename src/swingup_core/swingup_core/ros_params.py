@@ -193,13 +193,16 @@ def spin_events(node: Node, stop: threading.Event | None = None) -> None:
     from rclpy.experimental import EventsExecutor
 
     stop = stop or threading.Event()
+    # A flag, not stop.set(): Event.set() takes a lock, and a handler that interrupts the
+    # main thread while it holds that lock deadlocks (seen in the bag recorder's loop).
+    signalled: list[int] = []
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda _signum, _frame: stop.set())
+            signal.signal(sig, lambda signum, _frame: signalled.append(signum))
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     try:
-        while not stop.is_set() and node.context.ok():
+        while not signalled and not stop.is_set() and node.context.ok():
             executor.spin_once(timeout_sec=0.1)
     except ExternalShutdownException:
         pass  # the context was shut down (Ctrl-C in the main thread): the loop's normal end
