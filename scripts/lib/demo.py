@@ -124,7 +124,9 @@ def run(args: argparse.Namespace) -> int:
         node = rclpy.create_node("demo_client")
         t0 = time.monotonic()
         try:
-            result = as_dict(call(node, build_request(theta_from, theta_to, pitch)))
+            supervisor = next(p for p in graph.processes if p.name == "supervisor")
+            result = as_dict(call(node, build_request(theta_from, theta_to, pitch),
+                                  starting=supervisor.alive))
         except CallError as exc:
             print(f"demo: {exc}", file=sys.stderr)
             _show_dead(graph)

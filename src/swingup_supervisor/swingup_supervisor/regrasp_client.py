@@ -14,6 +14,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import rclpy
@@ -53,11 +54,23 @@ def _client(node: Node):
     return client
 
 
+#: How often a caller waiting for a starting supervisor says it is still waiting, s.
+WAIT_PROGRESS_S = 10.0
+
+
 def call(node: Node, request: Regrasp.Request, wait_service_s: float = 30.0,
-         wait_result_s: float = 300.0) -> Regrasp.Response:
-    """Call the supervisor, spinning ``node``; the response, or :class:`CallError`."""
+         wait_result_s: float = 300.0, starting: Callable[[], bool] | None = None,
+         ) -> Regrasp.Response:
+    """Call the supervisor, spinning ``node``; the response, or :class:`CallError`.
+
+    ``starting``: for a caller that started the supervisor itself (``scripts/demo``), true
+    while its process is alive. The wait for the service then lasts as long as that (up to
+    ``wait_result_s``), with a line on stderr every :data:`WAIT_PROGRESS_S`: on a loaded
+    machine the supervisor's imports alone took more than 30 s, and the demo gave up on a
+    supervisor that was about to answer.
+    """
     client = _client(node)
-    if not client.wait_for_service(timeout_sec=wait_service_s):
+    if not _wait_for_service(client, wait_service_s, wait_result_s, starting):
         raise CallError(Failure.UNAVAILABLE, f"no supervisor: {SERVICE} did not appear "
                         f"within {wait_service_s:g} s")
     if client.fresh:
@@ -74,6 +87,20 @@ def call(node: Node, request: Regrasp.Request, wait_service_s: float = 30.0,
         raise CallError(Failure.NO_ANSWER, f"the supervisor did not answer within "
                         f"{wait_result_s:g} s")
     return future.result()
+
+
+def _wait_for_service(client: Any, wait_s: float, cap_s: float,
+                      starting: Callable[[], bool] | None) -> bool:
+    if client.wait_for_service(timeout_sec=wait_s):
+        return True
+    t0, waited = time.monotonic(), wait_s
+    while starting is not None and starting() and waited < cap_s:
+        print(f"regrasp: still waiting for the supervisor ({waited:.0f} s; it is running)",
+              file=sys.stderr, flush=True)
+        if client.wait_for_service(timeout_sec=WAIT_PROGRESS_S):
+            return True
+        waited = wait_s + time.monotonic() - t0
+    return False
 
 
 def as_dict(response: Regrasp.Response) -> dict[str, Any]:
