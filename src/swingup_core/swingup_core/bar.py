@@ -21,8 +21,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
-from swingup_core.params import doc, require_positive, shipped
+from swingup_core.params import ConfigError, build, doc, load_yaml, require_positive, shipped
 
 #: Standard gravity (m/s^2); the simulator reads its own value from config.
 G0 = 9.81
@@ -69,6 +70,21 @@ class BarParams:
         """A copy with fields scaled by ``1 + fraction`` (for model-mismatch studies)."""
         values = {k: getattr(self, k) * (1.0 + f) for k, f in fractions.items()}
         return dataclasses.replace(self, **values)
+
+
+def load_bar_file(path: str | Path) -> BarParams:
+    """The bar of a parameter file in the format of ``config/bar.yaml`` (``bar.*`` under
+    ``/**``), e.g. a true bar that differs from the controller's (issue 13's unknown bar).
+
+    A field the file leaves out keeps the shipped ``bar.yaml`` value; an unknown ``bar.*``
+    key, a wrong type or an invalid value is a :class:`~swingup_core.params.ConfigError`
+    naming the file and the key (as a node refuses the same file).
+    """
+    values = load_yaml(path, None)
+    try:
+        return build(BarParams, values, "bar.", strict=True)
+    except ConfigError as exc:  # build's words name the key, not the file
+        raise ConfigError(f"{path}: {exc}") from None
 
 
 def wrap(angle: float) -> float:
