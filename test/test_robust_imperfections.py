@@ -150,6 +150,28 @@ def test_the_headless_run_gives_the_controller_the_mismatched_bar(monkeypatch):
     assert row["outcome"] in ("success", "failed")
 
 
+def test_a_true_bar_goes_to_the_simulator_and_bar_yaml_to_the_controller(monkeypatch):
+    """issue 13's unknown bar: ``true_bar`` is the simulator's, the controller plans and runs
+    with its own bar file's (the default, BarParams()), as ``scripts/demo --true-bar``."""
+    controllers, simulators = [], []
+    real_controller, real_simulator = headless.make_controller, headless._simulator
+
+    def controller_spy(bar, cfg):
+        controllers.append(bar)
+        return real_controller(bar, cfg)
+
+    def simulator_spy(bar, cfg):
+        simulators.append(bar)
+        return real_simulator(bar, cfg)
+
+    monkeypatch.setattr(headless, "make_controller", controller_spy)
+    monkeypatch.setattr(headless, "_simulator", simulator_spy)
+    heavy = BAR.scaled(mass=0.2)
+    row = headless.run_regrasp(D(30), D(-30), true_bar=heavy, max_time=0.05)
+    assert controllers == [BAR] and simulators == [heavy]
+    assert row["outcome"] == "failed" and row["reason_code"] == "NO_CATCH"  # cut at 50 ms
+
+
 # -- ImperfectPlant on a recording stand-in --------------------------------------------------
 
 

@@ -8,10 +8,12 @@ request, in one process, for sweeps and benchmarks (``scripts/sweep``,
    ``request.plan`` with the arm's travel per pitch (``swingup_core.arm.travel_limits`` on the
    line of ``arm.default_pivot``, within the simulator's ``singularity_margin``), so the
    predicted excursion is centred in the arm's horizontal range. The plan uses the bar the
-   *controller* believes in (the model mismatch of the imperfections). A refused request is
-   outcome ``rejected``.
-2. Simulate: :class:`~swingup_sim.simulator.Simulator` with the true bar (friction as in
-   ``sim_cfg``: on by default), seen and driven through
+   *controller* believes in: its bar file (``bar``), scaled by the model mismatch of the
+   imperfections. A refused request is outcome ``rejected``.
+2. Simulate: :class:`~swingup_sim.simulator.Simulator` with the true bar, ``true_bar``
+   (issue 13's unknown bar: a bar file that differs from the controller's, as
+   ``scripts/demo --true-bar FILE`` gives the simulator node; by default ``bar``), friction
+   as in ``sim_cfg`` (on by default), seen and driven through
    :class:`~swingup_sim.imperfections.ImperfectPlant` when an imperfection is on; the
    controller is ``estimator.make_controller`` (Algorithm 1, behind the EKF if asked), in
    lockstep through ``rollout.run``.
@@ -295,6 +297,7 @@ def run_regrasp(
     estimator: bool | str | None = False,
     max_time: float | None = None,
     identify_bar: bool = False,
+    true_bar: BarParams | None = None,
 ) -> dict[str, Any]:
     """One regrasp from ``theta_o`` to ``theta_d`` (rad), headless; returns one row.
 
@@ -302,7 +305,11 @@ def run_regrasp(
 
     - ``pitch``: the gripper pitch psi; None (or NaN) = chosen automatically (Algorithm 1
       line 1 by ``pitch.select_pitch``, as the supervisor does).
-    - ``bar``: the true bar (default the paper's, ``BarParams()``).
+    - ``bar``: the controller's bar, its ``config/bar.yaml`` (default the shipped one,
+      ``BarParams()``: the paper's); also the simulator's unless ``true_bar`` is given.
+    - ``true_bar``: the simulator's bar when it differs from the controller's (a true-bar
+      file, ``swingup_core.bar.load_bar_file``); the controller still plans and runs with
+      ``bar`` (or what the probe finds, with ``identify_bar``). None: ``bar``.
     - ``sim_cfg``: the simulator (default ``SimConfig()``: friction on, default pivot line;
       ``torque_limit_scale`` for the URDF torque limits).
     - ``ctrl_cfg``: the controller (default ``ControllerConfig()``).
@@ -335,6 +342,7 @@ def run_regrasp(
     Values that do not apply are NaN (``limiting_joint``: empty).
     """
     bar = bar if bar is not None else BarParams()
+    sim_bar = true_bar if true_bar is not None else bar
     sim_cfg = sim_cfg if sim_cfg is not None else SimConfig()
     ctrl_cfg = ctrl_cfg if ctrl_cfg is not None else ControllerConfig()
     imp = imperfections if imperfections is not None else Imperfections()
@@ -345,8 +353,8 @@ def run_regrasp(
     start, probed = theta_o, {}
     try:
         if identify_bar:
-            start, ctrl_bar, probed = _probe(theta_o, theta_d, pitch, bar, ctrl_bar, ctrl_cfg,
-                                             sim_cfg, imp)
+            start, ctrl_bar, probed = _probe(theta_o, theta_d, pitch, sim_bar, ctrl_bar,
+                                             ctrl_cfg, sim_cfg, imp)
         regrasp = plan_regrasp(probed.get("measured", start), theta_d, pitch, ctrl_bar,
                                ctrl_cfg, sim_cfg)
     except RequestError as exc:
@@ -357,7 +365,7 @@ def run_regrasp(
                     pitch_deg=math.nan if pitch is None else math.degrees(pitch))
     common = {"pitch_deg": math.degrees(regrasp.pitch), "pivot_x_m": regrasp.pivot_x,
               **probed.get("fields", {})}
-    sim = _simulator(bar, sim_cfg)
+    sim = _simulator(sim_bar, sim_cfg)
     plant = ImperfectPlant(sim, imp) if imp.plant_active else sim
     try:
         initial = start if identify_bar else regrasp.theta_initial
