@@ -245,6 +245,62 @@ def test_swing_force_is_the_fixed_point_of_eqs_3_and_11(phi, phi_dot, a, physica
     assert got == pytest.approx(force, rel=1e-9, abs=1e-12)
 
 
+def _rk4_bar(phi: float, phi_dot: float, a: float, normal_force: float, h: float,
+             steps: int) -> tuple[float, float]:
+    """Eq. (3) (slipping jaws, ``_eq_3_phi_ddot``) rolled ``steps`` RK4 steps of ``h`` s
+    (h < 0 rolls back in time), at a constant pivot acceleration ``a``."""
+    def rate(p: float, w: float) -> tuple[float, float]:
+        return w, _eq_3_phi_ddot(p, w, a, normal_force)
+
+    for _ in range(steps):
+        k1 = rate(phi, phi_dot)
+        k2 = rate(phi + 0.5 * h * k1[0], phi_dot + 0.5 * h * k1[1])
+        k3 = rate(phi + 0.5 * h * k2[0], phi_dot + 0.5 * h * k2[1])
+        k4 = rate(phi + h * k3[0], phi_dot + h * k3[1])
+        phi += h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        phi_dot += h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+    return phi, phi_dot
+
+
+def _com_acceleration_by_differences(phi: float, phi_dot: float, a: float,
+                                     normal_force: float) -> np.ndarray:
+    """The COM's acceleration (x, z) at t = 0 from its *position* alone: the bar rolled
+    forward and back by eq. (3) under the pivot's constant acceleration a, the COM at
+    x_pivot(t) + l sin phi(t), l cos phi(t), and its central second difference. Nothing of
+    eq. (9) is used: this is what eq. (9) must agree with."""
+    h, sub = 1e-4, 10  # truncation ~ h^2 p'''' / 12: 1e-6 of a_COM here
+
+    def com(t: float) -> np.ndarray:
+        p, _ = _rk4_bar(phi, phi_dot, a, normal_force, t / sub, sub) if t else (phi, 0.0)
+        return np.array([0.5 * a * t * t + BAR.com_offset * math.sin(p),
+                         BAR.com_offset * math.cos(p)])
+
+    return (com(h) - 2.0 * com(0.0) + com(-h)) / (h * h)
+
+
+@pytest.mark.parametrize("phi_deg, phi_dot, a, physical", [
+    (60.0, 1.0, -20.0, True),   # l phi_ddot ~ 17 m/s^2: the angular-acceleration term leads
+    (-60.0, -1.0, 20.0, True),
+    (100.0, 0.5, 0.0, False),   # gravity alone tips the bar: l phi_ddot ~ 9 m/s^2
+])
+def test_swing_force_is_eq_11_on_the_com_acceleration_of_a_rolled_out_bar(
+        phi_deg: float, phi_dot: float, a: float, physical: bool) -> None:
+    """Known answer for eq. (11) through eq. (9): at states where the bar's angular
+    acceleration carries most of the COM's acceleration, the swing force equals
+    ||m (a_COM - g)|| / mu (eq. 10 as printed: ||m a_COM|| / mu) with a_COM taken by finite
+    differences of the COM position along the rolled-out bar, with the friction of that
+    very force (the fixed point). A bound that drops the phi_ddot term of eq. (9) is short
+    here by tens of per cent; the test fails on it."""
+    phi = D(phi_deg)
+    force = grip.swing_force(BAR, phi, phi_dot, a, physical, 1.0, 0.0, math.inf,
+                             iterations=30)
+    a_com = _com_acceleration_by_differences(phi, phi_dot, a, force)
+    carried = BAR.mass * (a_com + (np.array([0.0, BAR.gravity]) if physical else 0.0))
+    assert force == pytest.approx(float(np.linalg.norm(carried)) / BAR.mu, rel=1e-5)
+    phi_ddot = _eq_3_phi_ddot(phi, phi_dot, a, force)
+    assert BAR.com_offset * abs(phi_ddot) > 0.5 * np.linalg.norm(a_com)  # the term matters
+
+
 def test_grip_force_departure_at_rest():
     """Hanging at rest the grip carries the weight, m g / mu (physical); eq. (10) as printed
     gives 0. Swinging through the bottom at 5 rad/s adds the centripetal m l phi_dot^2."""
