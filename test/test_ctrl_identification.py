@@ -124,13 +124,13 @@ def test_the_clamped_fit_is_unbiased_within_its_sigma() -> None:
 
 
 def _swing_data(bar: BarParams, noise: float, seed: int, force: float = 0.6,
-                half_swings: int = 4) -> ident.ProbeData:
+                half_swings: int = 4, phi_release: float = PITCH + THETA0
+                ) -> ident.ProbeData:
     """The loosened swing by scipy's integrator with an event at each turning point
     (independent of the estimator's own model): eq. (3) + eq. (5), pivot still, sampled at
     1 ms; a clamped second before it for the release angle."""
     g, ip, ml = bar.gravity, bar.pivot_inertia, bar.mass * bar.com_offset
     drag = 2.0 * bar.nu * force
-    phi_release = PITCH + THETA0
     segments, t0, y0 = [], 0.0, [phi_release, 0.0]
     for _ in range(half_swings):
         drive0 = ml * g * math.sin(y0[0])
@@ -193,6 +193,34 @@ def test_the_swing_fit_is_unbiased_within_its_sigma() -> None:
     z = np.array(z)
     assert np.abs(z).max() < 3.5
     assert np.abs(z.mean(axis=0)).max() < 3.0 / math.sqrt(len(z))
+
+
+def test_a_swing_that_starts_held_by_a_lagging_grip_is_still_fitted() -> None:
+    """A lagging gripper's force can settle (within 5 %) while the jaws still hold the bar
+    (seen headless: I x1.5, -120 -> 20 deg behind a 20 ms gripper, the bar near upright):
+    the output-error fit then starts at rest, its start rate has no effect (the model's
+    friction holds the bar) and (J^T J)^-1 of the four parameters was singular ("Singular
+    matrix", the probe failed). The held samples are made exact here: 30 of them at a force
+    2 % above the one that holds the bar, then the swing from rest at 2 % below."""
+    release = math.radians(-17.0)  # near upright, where the real one was held
+    drive = NOMINAL.mgl * abs(math.sin(release))
+    force = drive / (2.0 * NOMINAL.nu) / 1.02
+    free = _swing_data(NOMINAL, 0.0, 0, force=force, half_swings=2, phi_release=release)
+    n, held = int(np.argmax(free.swing)), 30
+
+    def insert(values: np.ndarray, value: object) -> np.ndarray:
+        return np.concatenate([values[:n], np.full(held, value, dtype=values.dtype),
+                               values[n:]])
+
+    data = dataclasses.replace(
+        free, t=np.arange(free.t.size + held) * DT, q=np.zeros((free.t.size + held, 3)),
+        v=np.zeros((free.t.size + held, 3)), tau=np.zeros((free.t.size + held, 3)),
+        theta=insert(free.theta, free.theta[n - 1]), psi=insert(free.psi, PITCH),
+        a=insert(free.a, 0.0), f_n=insert(free.f_n, 1.04 * force),
+        clamped=insert(free.clamped, False), swing=insert(free.swing, True))
+    fit = ident.fit_swing(data, CFG, NOMINAL, substeps=20)
+    assert fit.x == pytest.approx(_betas(NOMINAL), rel=2e-3)
+    assert np.all(np.isfinite(np.sqrt(np.diag(fit.cov))))
 
 
 def test_identify_combines_the_parts_into_the_bar() -> None:

@@ -627,8 +627,16 @@ def fit_swing(data: ProbeData, cfg: ProbeConfig, nominal: BarParams,
         jac = _model_jacobian(residual, p, r)
         if np.all(np.abs(step) <= 1e-9 * np.maximum(np.abs(p), 1e-3)):
             break
-    s2 = float(r @ r) / (r.size - p.size)
-    cov = s2 * np.linalg.inv(jac.T @ jac)
+    # A swing that starts held (a lagging gripper's force settled while the jaws still hold
+    # the bar, e.g. near upright) starts at rest: the model's friction stops any small start
+    # rate within a substep, so the start rate has no effect on phi and its column of the
+    # Jacobian is zero. That parameter is then not seen (it is 0, held) and the covariance
+    # is of the others; (J^T J)^-1 of all four is singular there.
+    seen = np.linalg.norm(jac, axis=0) > 0.0
+    if not seen[:2].all():
+        raise ValueError("the loosened swing does not excite m l / I_p and nu / I_p")
+    s2 = float(r @ r) / (r.size - int(seen.sum()))
+    cov = s2 * np.linalg.inv(jac[:, seen].T @ jac[:, seen])
     return Fit(p[:2], cov[:2, :2], math.sqrt(float(r @ r) / r.size), r.size)
 
 
