@@ -11,6 +11,22 @@ true one, run both ways (k and 1/k), so each of their levels has twice the runs.
 use three seeds per regrasp, the same at every level (common random numbers). A regrasp the
 planner rejects counts as not successful.
 
+Issue 13's studies. The gripper (``gripper_tau``, ``gripper_delay``): the simulator's
+actuator (``sim.gripper_tau_s``, ``sim.gripper_delay_s``) from its default (10 ms, 4 ms)
+up, the controller told the same figures (``controller.gripper_tau_s``, ``_delay_s``), as a
+user sets them for the gripper in the cell. ``force_delay`` and ``force_lag`` are redefined
+on that gripper: the simulator's delay or time constant from the default up while the
+controller keeps its default model, i.e. a gripper slower than the controller was told (the
+old meaning, an extra delay or lag on an instant gripper, is what the default gripper now
+is, and the controller is told it). The unknown bar (``true_bar``; ``true_bar_g20`` the
+same behind a 20 ms / 5 ms gripper, issue 13's Done-when line 2): the simulator gets a true
+bar that differs from the controller's bar file (``headless.run_regrasp(true_bar=...)``,
+the mechanism of ``scripts/demo --true-bar``), one level per bar of :data:`TRUE_BARS`
+(nominal first), each with the controller planning from ``config/bar.yaml`` and, for
+comparison, from what the probe of ``swingup_controller.identification`` identified; these
+studies compare that choice (the ``estimator`` column holds ``bar.yaml`` or ``identified``)
+and run without the EKF.
+
 Writes to ``--out`` (default ``out/robustness``): ``robustness.csv`` (one row per run),
 ``robustness_summary.csv`` (success share per imperfection, level and estimator, with the
 mean and max of the runs' peak joint speed and effort ratios against the URDF limits and the
@@ -59,6 +75,37 @@ PAIRS = (
 QUICK_PAIRS = 2
 #: Seeds per regrasp and level of the noise studies.
 NOISE_REPEATS = 3
+#: The true bars of the unknown-bar studies (issue 13's levels): a name and the fractions of
+#: ``BarParams.scaled`` off the shipped bar. gamma (static, not in the paper: 1.2 nu in
+#: bar.yaml) moves with nu, so it stays 1.2 nu and above it.
+TRUE_BARS: tuple[tuple[str, dict[str, float]], ...] = (
+    ("nominal", {}),
+    ("m x1.2", {"mass": 0.2}),
+    ("I x1.5", {"inertia_com": 0.5}),
+    ("l x0.9", {"com_offset": -0.1}),
+    ("l x1.1", {"com_offset": 0.1}),
+    ("nu x0.5", {"nu": -0.5, "gamma": -0.5}),
+    ("nu x2", {"nu": 1.0, "gamma": 1.0}),
+    ("combined", {"mass": 0.1, "inertia_com": 0.3, "com_offset": 0.05, "nu": 0.5,
+                  "gamma": 0.5}),
+)
+#: The gripper of ``true_bar_g20`` (Done-when line 2 of issue 13): time constant, delay, s.
+SLOW_GRIPPER = (0.02, 0.005)
+#: What the comparison of a study is: the estimator (most) or the bar the controller plans
+#: with (the unknown-bar studies), as the ``estimator`` column's values, in plot order.
+ESTIMATORS = ("none", "ekf")
+BAR_SOURCES = ("bar.yaml", "identified")
+
+
+@dataclass(frozen=True)
+class Imposed:
+    """What one level imposes: Imperfections, SimConfig and ControllerConfig keyword
+    arguments, and the true bar's ``BarParams.scaled`` fractions (None: the controller's)."""
+
+    imp: dict
+    sim: dict
+    ctrl: dict
+    true_bar: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -69,20 +116,54 @@ class Study:
     label: str
     unit: str
     levels: tuple[float, ...]
-    field: str  # Imperfections field, or "torque_limit_scale" (SimConfig)
+    # Imperfections field; "torque_limit_scale" (SimConfig); "gripper_tau_s" or
+    # "gripper_delay_s" (the simulator's gripper, the controller told it too unless
+    # ``told`` is False); "true_bar" (the level indexes TRUE_BARS)
+    field: str
     scale: float = 1.0  # field value = level x scale (e.g. ms -> s)
     ratio: bool = False  # a mismatch ratio k: run with fractions k - 1 and 1/k - 1
     repeats: int = 1  # noise: runs per regrasp and level, each with its own seed
+    told: bool = True  # gripper: the controller's model is the simulator's gripper
+    gripper: tuple[float, float] | None = None  # true bar: (tau, delay) s, else the default
 
-    def settings(self, level: float, sign: int) -> tuple[dict, dict]:
-        """(Imperfections kwargs, SimConfig kwargs) for ``level`` (``sign`` for ratios)."""
+    @property
+    def variants(self) -> tuple[str, ...]:
+        """The comparison of each level: without and with the EKF, or for the unknown bar
+        the controller planning from bar.yaml and from the identified bar."""
+        return BAR_SOURCES if self.field == "true_bar" else ESTIMATORS
+
+    @property
+    def own_baseline(self) -> bool:
+        """Level 0 is run by the study itself (the identified nominal bar is not the
+        shared baseline's), not taken from the baseline runs."""
+        return self.field == "true_bar"
+
+    def settings(self, level: float, sign: int) -> Imposed:
+        """What ``level`` imposes (``sign`` for ratios)."""
+        if self.field == "true_bar":
+            sim, ctrl = {}, {}
+            if self.gripper is not None:
+                tau, delay = self.gripper
+                sim = {"gripper_tau_s": tau, "gripper_delay_s": delay}
+                ctrl = dict(sim)
+            return Imposed({}, sim, ctrl, TRUE_BARS[int(level)][1])
         if self.ratio:
             value = level - 1.0 if sign > 0 else 1.0 / level - 1.0
         else:
             value = level * self.scale
         if self.field == "torque_limit_scale":
-            return {}, {"torque_limit_scale": value}
-        return {self.field: value}, {}
+            return Imposed({}, {"torque_limit_scale": value}, {})
+        if self.field in ("gripper_tau_s", "gripper_delay_s"):
+            return Imposed({}, {self.field: value}, {self.field: value} if self.told else {})
+        return Imposed({self.field: value}, {}, {})
+
+    def tick(self, level: float) -> str:
+        """The level as the figure's tick and the table's text."""
+        if self.field == "true_bar":
+            return TRUE_BARS[int(level)][0]
+        if math.isinf(level) or (level == 1.0 and self.ratio) or (level == 0.0):
+            return "none"
+        return f"{level:g}"
 
     @property
     def signs(self) -> tuple[int, ...]:
@@ -106,23 +187,36 @@ STUDIES = {s.key: s for s in (
           repeats=NOISE_REPEATS),
     Study("latency", "sensing latency", "ms",
           (0.0, 1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 50.0), "latency_s", scale=1e-3),
-    Study("force_delay", "gripper force delay", "ms",
-          (0.0, 1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0), "force_delay_s", scale=1e-3),
-    Study("force_lag", "gripper force lag", "time constant, ms",
-          (0.0, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0), "force_lag_s", scale=1e-3),
+    # The gripper (issue 13): the simulator's actuator from its default (sim.yaml: 10 ms,
+    # 4 ms) up, the controller told the same (gripper_*) or not (force_*: it keeps the
+    # default model while the gripper is slower).
+    Study("gripper_tau", "gripper time constant (controller told)", "ms (10 = sim.yaml's)",
+          (10.0, 15.0, 20.0, 30.0, 50.0), "gripper_tau_s", scale=1e-3),
+    Study("gripper_delay", "gripper delay (controller told)", "ms (4 = sim.yaml's)",
+          (4.0, 5.0, 8.0, 12.0, 20.0), "gripper_delay_s", scale=1e-3),
+    Study("force_lag", "gripper time constant, controller not told", "ms (told 10)",
+          (10.0, 12.0, 15.0, 20.0, 30.0), "gripper_tau_s", scale=1e-3, told=False),
+    Study("force_delay", "gripper delay, controller not told", "ms (told 4)",
+          (4.0, 5.0, 6.0, 8.0, 12.0), "gripper_delay_s", scale=1e-3, told=False),
     Study("accel_limit", "pivot acceleration limit", "m/s^2 (inf = none)",
           (math.inf, 40.0, 35.0, 30.0, 25.0, 20.0, 15.0, 10.0, 5.0), "accel_limit"),
     # The first level is the baseline, the simulator's default: with the limits on
     # (issue 12, sim.limits: urdf) the UR5's own effortLimit, x 1.
     Study("torque_limit", "joint torque limit", "x URDF effortLimit (1 = the UR5's)",
           (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3), "torque_limit_scale"),
+    # The unknown bar (issue 13): a true bar off the controller's bar.yaml, planned from
+    # bar.yaml or from the probe's identified bar; level i is TRUE_BARS[i].
+    Study("true_bar", "true bar off bar.yaml", "true bar (default gripper)",
+          tuple(float(i) for i in range(len(TRUE_BARS))), "true_bar"),
+    Study("true_bar_g20", "true bar, 20 ms / 5 ms gripper", "true bar (gripper 20 ms, 5 ms)",
+          tuple(float(i) for i in range(len(TRUE_BARS))), "true_bar", gripper=SLOW_GRIPPER),
 )}
 
 
-def _impose(study: Study, level: float, sign: int) -> tuple[dict, dict]:
+def _impose(study: Study, level: float, sign: int) -> Imposed:
     """As Study.settings, with inf (no limit) as the fields' 0 = off."""
     if math.isinf(level):
-        return {}, {}
+        return Imposed({}, {}, {})
     return study.settings(level, sign)
 
 
@@ -131,31 +225,41 @@ def _impose(study: Study, level: float, sign: int) -> tuple[dict, dict]:
 
 def run_task(task: tuple[str, float, int, int, bool, int]) -> dict:
     """Worker: one regrasp of PAIRS[pair] with one study's level imposed (``rep``: which of
-    the study's repeats, i.e. which noise seed)."""
+    the study's repeats, i.e. which noise seed). ``second`` picks the study's second
+    variant: the EKF, or for the unknown bar the identified bar."""
     from swingup_controller.config import ControllerConfig
+    from swingup_core.bar import BarParams
     from swingup_sim.imperfections import Imperfections
     from swingup_sim.simulator import SimConfig
     from swingup_studies.headless import calibrated, run_regrasp
 
-    key, level, sign, pair, estimator, rep = task
-    imp_kwargs, sim_kwargs = ({}, {}) if key == "baseline" else _impose(STUDIES[key], level,
-                                                                       sign)
-    imp = Imperfections(seed=pair + 1 + 100 * rep, **imp_kwargs)
-    cfg = calibrated(ControllerConfig(), imp) if estimator else ControllerConfig()
+    key, level, sign, pair, second, rep = task
+    study = STUDIES.get(key)  # None: the baseline
+    imposed = Imposed({}, {}, {}) if study is None else _impose(study, level, sign)
+    variants = ESTIMATORS if study is None else study.variants
+    identify = variants == BAR_SOURCES and second
+    estimator = variants == ESTIMATORS and second
+    imp = Imperfections(seed=pair + 1 + 100 * rep, **imposed.imp)
+    cfg = ControllerConfig(**imposed.ctrl)
+    cfg = calibrated(cfg, imp) if estimator else cfg
+    true_bar = None if imposed.true_bar is None else BarParams().scaled(**imposed.true_bar)
     theta_i, theta_g, pitch = PAIRS[pair]
     row = run_regrasp(math.radians(theta_i), math.radians(theta_g),
                       None if pitch is None else math.radians(pitch),
-                      sim_cfg=SimConfig(**sim_kwargs), ctrl_cfg=cfg, imperfections=imp,
-                      estimator=estimator)
-    row.update(study=key, level=level, sign=sign, pair=pair, rep=rep)
+                      sim_cfg=SimConfig(**imposed.sim), ctrl_cfg=cfg, imperfections=imp,
+                      estimator=estimator, identify_bar=identify, true_bar=true_bar)
+    row.update(study=key, level=level, sign=sign, pair=pair, rep=rep,
+               estimator=variants[int(bool(second))])
     return row
 
 
 def tasks_for(studies: list[Study], levels_of, pairs: int) -> list[tuple]:
-    """The baseline (no imperfection) once, then every study's other levels."""
+    """The baseline (no imperfection) once, then every study's other levels (all of them
+    for a study with its own baseline)."""
     tasks = [("baseline", 0.0, 1, p, est, 0) for est in (False, True) for p in range(pairs)]
     for study in studies:
-        for level in levels_of(study)[1:]:
+        levels = levels_of(study)
+        for level in levels if study.own_baseline else levels[1:]:
             for sign in study.signs:
                 for est in (False, True):
                     tasks += [(study.key, level, sign, p, est, rep) for p in range(pairs)
@@ -209,8 +313,9 @@ def summarise(rows: list[dict], studies: list[Study], levels_of) -> list[dict]:
     summary = []
     for study in studies:
         for index, level in enumerate(levels_of(study)):
-            for est in ("none", "ekf"):
-                key = ("baseline", 0.0, est) if index == 0 else (study.key, level, est)
+            for est in study.variants:
+                shared = index == 0 and not study.own_baseline
+                key = ("baseline", 0.0, est) if shared else (study.key, level, est)
                 c = groups.get(key)
                 if not c:
                     continue
@@ -230,7 +335,7 @@ def thresholds(summary: list[dict], studies: list[Study]) -> list[dict]:
     largest peak joint speed and effort ratios of the runs up to that level."""
     out = []
     for study in studies:
-        for est in ("none", "ekf"):
+        for est in study.variants:
             points = sorted((s for s in summary if s["study"] == study.key
                              and s["estimator"] == est), key=lambda s: s["level_index"])
             if not points:
@@ -238,14 +343,15 @@ def thresholds(summary: list[dict], studies: list[Study]) -> list[dict]:
             below = next((p for p in points if p["success_share"] < THRESHOLD), None)
             if below is None:
                 holds, text = points[-1]["level"], (
-                    f">= 90 % at every level tested (up to {_fmt(points[-1]['level'])})")
+                    f">= 90 % at every level tested (up to {study.tick(points[-1]['level'])})")
                 first_below = math.nan
             else:
                 before = [p for p in points if p["level_index"] < below["level_index"]]
                 holds = before[-1]["level"] if before else math.nan
                 first_below = below["level"]
-                text = (f"below 90 % at {_fmt(first_below)} ({below['success']}/"
-                        f"{below['runs']})" + (f", >= 90 % up to {_fmt(holds)}" if before
+                text = (f"below 90 % at {study.tick(first_below)} ({below['success']}/"
+                        f"{below['runs']})" + (f", >= 90 % up to {study.tick(holds)}"
+                                               if before
                                                else ", already without the imperfection"))
             held = [p for p in points if below is None
                     or p["level_index"] < below["level_index"]]
@@ -261,12 +367,6 @@ def thresholds(summary: list[dict], studies: list[Study]) -> list[dict]:
 def _max(points: list[dict], key: str) -> float:
     values = [p[key] for p in points if math.isfinite(p.get(key, math.nan))]
     return max(values) if values else math.nan
-
-
-def _fmt(level: float) -> str:
-    if math.isinf(level):
-        return "none"
-    return f"{level:g}"
 
 
 # ---------------------------------------------------------------------- plot
@@ -285,30 +385,37 @@ def plot(summary: list[dict], limits: list[dict], studies: list[Study], path: Pa
                              constrained_layout=True, squeeze=False)
     flat = axes.ravel()
     styles = {"none": ("tab:blue", "o", "-", "no estimator"),
-              "ekf": ("tab:orange", "s", "--", "EKF")}
+              "ekf": ("tab:orange", "s", "--", "EKF"),
+              "bar.yaml": ("tab:red", "v", "-", "planned from bar.yaml"),
+              "identified": ("tab:green", "^", "--", "identified bar")}
     for ax, study in zip(flat, studies, strict=False):
         points = [s for s in summary if s["study"] == study.key]
         levels = sorted({(s["level_index"], s["level"]) for s in points})
-        for est, (colour, marker, line, label) in styles.items():
+        for est in study.variants:
+            colour, marker, line, label = styles[est]
             mine = sorted((s for s in points if s["estimator"] == est),
                           key=lambda s: s["level_index"])
             ax.plot([s["level_index"] for s in mine], [s["success_share"] for s in mine],
                     color=colour, marker=marker, linestyle=line, label=label, markersize=4.5)
         ax.axhline(THRESHOLD, color="0.5", linestyle=":", linewidth=1)
         ax.set_xticks([i for i, _ in levels])
-        ax.set_xticklabels([_tick(study, lv) for _, lv in levels], rotation=45, fontsize=7.5)
+        ax.set_xticklabels([study.tick(lv) for _, lv in levels], rotation=45, fontsize=7.5)
         ax.set_ylim(-0.04, 1.04)
         ax.set_title(study.label, fontsize=10)
         ax.set_xlabel(study.unit, fontsize=8)
         ax.set_ylabel("share successful", fontsize=8)
         ax.grid(alpha=0.3)
     flat[0].legend(fontsize=8, loc="lower left")
+    for ax, study in zip(flat, studies, strict=False):
+        if study.variants != ESTIMATORS:  # its own comparison: its own legend
+            ax.legend(fontsize=7, loc="lower left")
     text_ax = flat[len(studies)]
     text_ax.axis("off")
-    lines = [f"last level with >= {THRESHOLD:.0%} success", "(no estimator | EKF)", ""]
+    lines = [f"last level with >= {THRESHOLD:.0%} success",
+             "(no estimator | EKF; true bar: bar.yaml | identified)", ""]
     by = {(t["study"], t["estimator"]): t for t in limits}
     for study in studies:
-        a, b = by.get((study.key, "none")), by.get((study.key, "ekf"))
+        a, b = (by.get((study.key, v)) for v in study.variants)
         lines.append(f"{study.key:<16} {_limit(a):>8} | {_limit(b):<8}")
     text_ax.text(0.0, 1.0, "\n".join(lines), family="monospace", fontsize=8, va="top")
     for ax in flat[len(studies) + 1:]:
@@ -319,21 +426,15 @@ def plot(summary: list[dict], limits: list[dict], studies: list[Study], path: Pa
     plt.close(fig)
 
 
-def _tick(study: Study, level: float) -> str:
-    if math.isinf(level) or (level == 1.0 and study.ratio) or (level == 0.0):
-        return "none"
-    return f"{level:g}"
-
-
 def _limit(t: dict | None) -> str:
     if t is None:
         return "-"
     study = STUDIES[t["study"]]
     if math.isnan(t["first_below"]):
-        return f">{_tick(study, t['holds_up_to'])}"
+        return f">{study.tick(t['holds_up_to'])}"
     if math.isnan(t["holds_up_to"]):
         return "<none"
-    return _tick(study, t["holds_up_to"])
+    return study.tick(t["holds_up_to"])
 
 
 # ---------------------------------------------------------------------- main
@@ -370,10 +471,12 @@ def main(argv: list[str] | None = None) -> int:
         progress.close()
         elapsed = time.monotonic() - progress.start
         rows = [r for r in results if r is not None]
-        from swingup_studies.headless import FIELDS
+        from swingup_studies.headless import FIELDS, IDENTIFIED_FIELDS
 
         out = args.out
-        write_csv(out / "robustness.csv", rows, ("study", "level", "sign", "pair", "rep", *FIELDS))
+        probed = IDENTIFIED_FIELDS if any(s.own_baseline for s in studies) else ()
+        write_csv(out / "robustness.csv", rows,
+                  ("study", "level", "sign", "pair", "rep", *FIELDS, *probed))
         summary = summarise(rows, studies, levels_of)
         write_csv(out / "robustness_summary.csv", summary, SUMMARY_FIELDS)
         limits = thresholds(summary, studies)
