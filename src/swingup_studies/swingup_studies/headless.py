@@ -357,9 +357,10 @@ def run_regrasp(
                                              ctrl_cfg, sim_cfg, imp)
         regrasp = plan_regrasp(probed.get("measured", start), theta_d, pitch, ctrl_bar,
                                ctrl_cfg, sim_cfg)
-    except RequestError as exc:
+    except RequestError as exc:  # the probe's figures kept: where it left the bar, what it found
         return _row(theta_o, theta_d, ctrl_cfg.estimator, refusal_code(exc), reason=str(exc),
-                    pitch_deg=math.nan if pitch is None else math.degrees(pitch))
+                    pitch_deg=math.nan if pitch is None else math.degrees(pitch),
+                    **probed.get("fields", {}))
     except (ValueError, RuntimeError) as exc:  # the probe could not run or finish
         return _row(theta_o, theta_d, ctrl_cfg.estimator, Reason.OTHER, reason=f"probe: {exc}",
                     pitch_deg=math.nan if pitch is None else math.degrees(pitch))
