@@ -363,4 +363,6 @@ def test_protective_stop_ends_the_regrasp_with_its_reason(client_node, tmp_path:
     assert max(abs(j.velocity[1]) for j in joints) > 3.0  # the true velocities, at the stop
     assert max(abs(v) for v in joints[-1].velocity[:3]) < 1e-3  # braked to rest
     states = msgs["/swingup/object_state"]
-    assert states[-1].safe_stop and states[-1].normal_force == 100.0
+    # The safe state commands the max at once; the jaws reach it through their lag.
+    assert states[-1].safe_stop and states[-1].normal_force_command == 100.0
+    assert states[-1].normal_force == pytest.approx(100.0, abs=1e-6)
