@@ -43,6 +43,8 @@
       # Timing and supervision
       control_period_s: 0.001       # s, one lockstep step (as sim.control_dt)
       lost_state_periods: 1.5       # 1, a state later than this many periods is a lost state
+      free_running: false           # true: states may skip steps (the plant holds the last
+                                    # command, as a robot driver does); false: lockstep
       timeout_s: 3.0                # s (sim), impact to catch
       settle_timeout_s: 2.0         # s (sim), catch to DONE
       # Pitch selection, Algorithm 1 line 1, eqs. (23)-(26)

@@ -6,7 +6,11 @@
 
 Lost state: a step that does not follow the last one (a gap, an older state), a state more
 than ``lost_state_periods`` control periods after the previous one (by its sim time), or a
-new episode (the plant was reset under the regrasp). A repeated (episode, step) is not lost:
+new episode (the plant was reset under the regrasp). Free-running (``free_running``, issue
+14: the plant holds the last command and does not wait for the next, as a robot driver
+does) a gap of whole steps is not lost while it stays within ``lost_state_periods``: the
+skipped periods ran on the held command, and the gripper models advance through them with
+it (a late answer costs accuracy, not the regrasp). A repeated (episode, step) is not lost:
 it gets the same command again and the machine does not advance. After :meth:`arm`, states
 of an older episode are held (phase IMPACT, hold command) until the first state of the
 goal's episode, which starts the impact.
@@ -97,6 +101,11 @@ FRICTION_RATIO_BOUND = 20.0
 #: Through a lagging gripper on the ideal arm the impact starts once the jaws' modelled
 #: kinetic drag is at most this fraction of its drive torque (``RegraspController._released``).
 RELEASE_DRAG = 0.25
+
+
+#: Free-running: periods a command may act beyond its period and the measured lead (the lead
+#: is a mean; an answer later than it holds the command that much longer), 1.
+FREE_RUNNING_SLACK = 1
 
 
 class Phase(IntEnum):
@@ -200,6 +209,9 @@ class RegraspController:
         self._timeout = cfg.timeout_s
         self._reset_episode_state()
         self._last_key: tuple[int, int] | None = None
+        #: Free-running: periods the coming answer will act late (the caller measures it,
+        #: ``swingup_controller.latency``); 0 in lockstep.
+        self.lead_steps = 0
         self._last_cmd = Command(0.0, 0.0, Phase.IDLE)
         self.limiter: ArmLimiter | None = None
         #: The controller's model of its gripper (``grip_ahead``); inactive: the paper's.
@@ -225,6 +237,8 @@ class RegraspController:
         self._t_impact = math.nan
         self._t_catch = math.nan
         self._last_step = -1
+        self._observed_step = -1  # the step _learn_friction saw last
+        self._limited_step = -1  # the step the limiter saw last
         self._last_t = math.nan
         self._impact_accel = 0.0
         self._impact_periods = 1
@@ -326,6 +340,7 @@ class RegraspController:
         key = (int(state.episode), int(state.step))
         if key == self._last_key:
             return self._last_cmd
+        self._hold_through_gap(state)
         cmd = self._step(state)
         self._last_key, self._last_cmd = key, cmd
         return cmd
@@ -339,7 +354,11 @@ class RegraspController:
         lim, goal = self.limiter, self._goal
         if (lim is not None and self._started and goal is not None
                 and state.episode == goal.episode and state.step > self._start_step):
-            lim.observe(state.pivot_velocity)  # the pivot's x, from its velocity
+            # The pivot's x, from its velocity, over the periods since (a gap free-running).
+            periods = max(1, int(state.step) - self._limited_step)
+            lim.observe(state.pivot_velocity, periods)
+            lim.horizon = self._horizon()
+        self._limited_step = int(state.step)
         if self.phase in (Phase.IMPACT, Phase.SWING) and self._started:
             self._learn_friction(state)
         if self.phase == Phase.IMPACT:
@@ -352,6 +371,26 @@ class RegraspController:
             return self._brake_step(state)
         return self._hold(state, self.phase)
 
+    def _horizon(self) -> float:
+        """How long the coming command may act before the next one does, s: one period in
+        lockstep; free-running, 1 + ``lead_steps`` (the answer acts that late and holds
+        until the next one acts), so a stop or a speed cap aimed at the period's end is not
+        overshot by a late, held command (a dead-beat -v/dt on a delayed plant rings)."""
+        if not self.cfg.free_running:
+            return self.cfg.control_period_s
+        return self.cfg.control_period_s * (1 + FREE_RUNNING_SLACK + self.lead_steps)
+
+    def _hold_through_gap(self, state: PlantState) -> None:
+        """Free-running: the periods skipped since the last answered state ran on the held
+        command; the gripper models advance through them with its force (one commit per
+        period, as the plant's gripper saw it). Lockstep (or no gap): nothing."""
+        last = self._last_key
+        if (not self.cfg.free_running or not self._started or last is None
+                or last[0] != state.episode):
+            return
+        for _ in range(int(state.step) - last[1] - 1):
+            self._commit(self._last_cmd.normal_force)
+
     def _arm_reach(self, state: PlantState) -> float:
         """|a| the arm realised over the last period if it fell short of the command, m/s^2
         (inf when it did what it was told, or when there is no previous state to tell).
@@ -362,8 +401,11 @@ class RegraspController:
         than at the commanded one. Seen with a 25 m/s^2 limit: linear slip.
         """
         previous, self._last_velocity = self._last_velocity, float(state.pivot_velocity)
-        # update() keeps the key it answered last: the previous state, if this one follows it
-        if self._last_key != (state.episode, state.step - 1) or math.isnan(previous):
+        # update() keeps the key it answered last: the previous state, if this one follows it.
+        # Free-running the plant ran on an older command than the last (a late answer): the
+        # comparison would see a shortfall that is only the delay.
+        if (self._last_key != (state.episode, state.step - 1) or math.isnan(previous)
+                or self.cfg.free_running):
             return math.inf
         realised = (state.pivot_velocity - previous) / self.cfg.control_period_s
         asked = abs(self._last_cmd.pivot_acceleration)
@@ -387,8 +429,11 @@ class RegraspController:
         # The jaws' mean actual force over the period just ended, as the gripper model
         # knows it (the command itself with the paper's gripper): what did the work.
         force = self.gripper.applied if state.step > self._start_step else 0.0
+        # Periods since the state observed last (more than one free-running after a gap).
+        periods = max(1, int(state.step) - self._observed_step)
+        self._observed_step = int(state.step)
         if not est.observe(state.phi, state.phi_dot, state.pivot_velocity, force,
-                           self.cfg.control_period_s):
+                           periods * self.cfg.control_period_s):
             return
         bound = FRICTION_RATIO_BOUND
         ratio = min(bound, max(1.0 / bound, est.ratio))
@@ -414,7 +459,8 @@ class RegraspController:
         if state.episode != goal.episode:
             self._abort(Reason.LOST_STATE,
                         f"lost state: episode changed {goal.episode} -> {state.episode}")
-        elif state.step != self._last_step + 1:
+        elif state.step <= self._last_step or (state.step != self._last_step + 1
+                                               and not self.cfg.free_running):
             self._abort(Reason.LOST_STATE,
                         f"lost state: step {self._last_step} followed by {state.step}")
         elif state.t - self._last_t > self.cfg.lost_state_periods * self.cfg.control_period_s:
@@ -754,7 +800,7 @@ class RegraspController:
             self.record.theta_final = float(state.theta)
             self.record.theta_dot_final = float(state.theta_dot)
             return self._hold(state, Phase.DONE)
-        a = grip.brake_acceleration(state.pivot_velocity, self._decel, self.cfg.control_period_s)
+        a = grip.brake_acceleration(state.pivot_velocity, self._decel, self._horizon())
         a = self._limited(state, a, self._clamp_force)
         return self._command(a, self._clamp_force, Phase.BRAKE)
 
@@ -764,7 +810,7 @@ class RegraspController:
         # At rest: clamp against gravity only; the residual (<= rest_velocity / period) is
         # still braked, well within the clamp's margin.
         self._plan_brake(state.phi, 0.0 if abs(v) <= self.cfg.rest_velocity else v)
-        a = grip.brake_acceleration(v, self._decel, self.cfg.control_period_s)
+        a = grip.brake_acceleration(v, self._decel, self._horizon())
         if phase != Phase.IDLE and self._goal is not None and state.episode == self._goal.episode:
             a = self._limited(state, a, self._clamp_force)
         self._commit(self._clamp_force)

@@ -95,6 +95,10 @@ class ControllerConfig:
     control_period_s: float = doc("control period (one lockstep step), s")
     lost_state_periods: float = doc(
         "a state later than this many control periods after the previous one is lost, 1")
+    free_running: bool = doc(
+        "the plant does not wait for the answer (a robot driver, the simulator's lockstep "
+        "false): a state may skip steps, the skipped periods ran on the held command, and "
+        "only a gap past lost_state_periods is a lost state (false: lockstep, any gap is)")
     timeout_s: float = doc("sim time from the impact to the catch before aborting, s")
     settle_timeout_s: float = doc("sim time from the catch to DONE before aborting, s")
     min_energy_gap: float = doc(

@@ -1,4 +1,4 @@
-"""The ``controller`` node: Algorithm 1 in lockstep with the simulator.
+"""The ``controller`` node: Algorithm 1 in lockstep with the simulator, or free-running.
 
 - subscribes ``/swingup/object_state`` (ObjectState) and answers *every* state on
   ``/swingup/command`` (GripperCommand) with its step and episode copied: the simulator
@@ -23,6 +23,17 @@ on rclpy's EventsExecutor (:func:`swingup_core.ros_params.spin_events`), several
 cheaper per message than ``rclpy.spin``. The action server works there: a goal is armed in
 its accepted callback and executed (its result returned) when the regrasp ends, so no
 coroutine waits in the executor (see ``_on_accepted``).
+
+Free-running (``controller.free_running``, issue 14; the node table's ``free_running``
+profile, with the simulator's ``lockstep: false``): the simulator steps in real time and
+holds the last command, so this node answers the *newest* state only (a keep-last-1
+subscription: states that queued behind a slow answer are dropped, and an older or repeated
+one is not answered), and measures each answer's latency (the state's DDS source stamp to
+this command's publish, plus the state's delivery time once more for the command's way
+back, :mod:`swingup_controller.latency`). With the EKF (``controller.estimator: ekf``) the
+estimate is predicted over that latency (``PendulumEKF.lead_steps``, whole periods) and
+through the steps skipped; at the end of each regrasp the node logs its latency p50/p99,
+the deadline misses (answers that acted a period late or more) and the states skipped.
 """
 
 from __future__ import annotations
@@ -30,6 +41,7 @@ from __future__ import annotations
 import functools
 import math
 import sys
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,6 +53,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from swingup_controller.algorithm import Phase, Record, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import make_controller
+from swingup_controller.latency import AnswerLatency
 from swingup_controller.outcome import Reason, Verdict
 from swingup_core import ros_params
 from swingup_core.bar import BarParams
@@ -177,7 +190,14 @@ class ControllerNode(Node):
         self._out = GripperCommand()
         self._pub_phase = self.create_publisher(ControllerPhase, PHASE_TOPIC, LATCHED,
                                                 event_callbacks=quiet)
-        self.create_subscription(ObjectState, "/swingup/object_state", self._on_state, QOS)
+        self._latency = AnswerLatency(self.cfg.control_period_s)
+        if self.cfg.free_running:  # the newest state only: a queue would only add latency
+            newest = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                                history=HistoryPolicy.KEEP_LAST, depth=1)
+            self.create_subscription(ObjectState, "/swingup/object_state",
+                                     self._on_state_free, newest)
+        else:
+            self.create_subscription(ObjectState, "/swingup/object_state", self._on_state, QOS)
         self._server = ActionServer(
             self, ExecuteRegrasp, EXECUTE_ACTION, execute_callback=_unexpected,
             goal_callback=lambda _goal: GoalResponse.ACCEPT,
@@ -213,6 +233,21 @@ class ControllerNode(Node):
             self._on_phase_change(msg)
         self._pub.publish(out)
 
+    def _on_state_free(self, msg: ObjectState, info: dict) -> None:
+        """Free-running: answer the newest state, predicted over the measured latency."""
+        last = self._last_msg
+        if last is not None and last.episode == msg.episode and msg.step <= last.step:
+            return  # older than (or the same as) the state answered last: the plant moved on
+        ekf = getattr(self.controller, "filter", None)
+        if ekf is not None:
+            ekf.lead_steps = self._latency.lead_steps
+        self._on_state(msg)
+        sent = time.time_ns()
+        source = info["source_timestamp"]
+        latency = (sent - source + max(0, info["received_timestamp"] - source)) * 1e-9
+        if self.controller.active:
+            self._latency.observe(int(msg.step), latency)
+
     def _on_phase_change(self, msg: ObjectState | None) -> None:
         self._phase = self.controller.phase
         event = self._publish_phase(msg)
@@ -225,6 +260,8 @@ class ControllerNode(Node):
             handle.publish_feedback(feedback)
         if self._phase in _ENDED:
             self._run = None
+            if self.cfg.free_running:
+                self.get_logger().info(f"free-running: {self._latency.summary().describe()}")
             result = self._result(event)
             for handle in run.handles:
                 handle.execute(functools.partial(_finish, result))
@@ -305,6 +342,9 @@ class ControllerNode(Node):
             self._run.handles.append(handle)  # the same goal again (a client's retry)
             return True, message
         self._run = _Run(goal, [handle])
+        if self._latency.period != self.cfg.control_period_s:
+            self._latency = AnswerLatency(self.cfg.control_period_s)
+        self._latency.reset()  # the lead (its running mean) carries over between regrasps
         self._on_phase_change(self._last_msg)
         last = self._last_msg
         if last is not None and last.episode == request.episode:

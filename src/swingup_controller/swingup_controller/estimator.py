@@ -45,6 +45,17 @@ handed to the controller is the filter's state predicted forward (mean only) thr
 n commands sent since. For the first n periods of an episode the plant's sensors still show
 the state at its reset, which is the filter's own start, so it just fuses that again.
 
+Free-running (``free_running``, issue 14: the plant holds the last command and does not wait
+for the answer). A state that skips steps follows the last one: the filter predicts through
+each skipped period with the command the plant held (the last one sent), then fuses it. And
+the answer acts late: a command that reaches the plant ``lead_steps`` periods after the
+state it answers first acts on the state that many steps on, so the estimate handed to the
+controller is predicted that much further (mean only) with the held command, the pivot's
+velocity with it (the held acceleration). The caller measures the lag and sets
+``RegraspController.lead_steps`` (the controller node, from its measured state-to-command
+latency), which :class:`EstimatingController` hands to the filter; 0, the default, is
+lockstep's answer within the period.
+
 :class:`EstimatingController` puts the filter in front of a
 :class:`~swingup_controller.algorithm.RegraspController` (same interface); choose with
 :func:`make_controller` from ``ControllerConfig.estimator`` ('none' | 'ekf').
@@ -91,6 +102,9 @@ class PendulumEKF:
         self.bar = bar
         self.dt = dt = cfg.control_period_s
         self.latency_steps = whole_steps("estimator_latency_s", cfg.estimator_latency_s, dt)
+        self.free_running = cfg.free_running
+        #: Periods by which the answer will act late (free-running; set by the caller).
+        self.lead_steps = 0
         self.r_theta = cfg.estimator_theta_std ** 2
         self.r_rate = cfg.estimator_rate_std ** 2  # 0: the rate is not fused
         s2, d2 = cfg.estimator_accel_std ** 2, cfg.estimator_disturbance_std ** 2
@@ -171,8 +185,8 @@ class PendulumEKF:
         psi_dot = state.phi_dot - state.theta_dot
         phi_meas = wrap(state.theta + state.psi)
         rate_meas = state.theta_dot + psi_dot
-        follows = (self._key is not None and key[0] == self._key[0]
-                   and key[1] == self._key[1] + 1)
+        gap = key[1] - self._key[1] if self._key is not None and key[0] == self._key[0] else 0
+        follows = gap == 1 or (self.free_running and gap > 1)
         if not follows:
             self.reset_filter()
             rate0 = rate_meas if self.r_rate > 0.0 else 0.0
@@ -180,17 +194,26 @@ class PendulumEKF:
             self.x = np.array([phi_meas, rate0, 0.0])
             self.p = np.diag([self.r_theta, var0, self._d_var0])
         else:
-            self._pending.append(self._cmd if self._cmd is not None else (0.0, 0.0))
-            if len(self._pending) > self.latency_steps:
-                self.predict(*self._pending.popleft())
+            held = self._cmd if self._cmd is not None else (0.0, 0.0)
+            for _ in range(gap):  # one period, or the skipped ones too (free-running)
+                self._pending.append(held)
+                if len(self._pending) > self.latency_steps:
+                    self.predict(*self._pending.popleft())
             self.update(phi_meas, rate_meas)
         phi, rate, d = self.x.tolist()
         for a, force in self._pending:  # the latency: on to the present, mean only
             phi, rate = self._advance(phi, rate, d, a, force)
+        if self.lead_steps > 0:  # free-running: on to when the answer acts, held command
+            held = self._cmd if self._cmd is not None else (0.0, 0.0)
+            for _ in range(self.lead_steps):
+                phi, rate = self._advance(phi, rate, d, *held)
         phi = wrap(phi)
         self._key, self._cmd = key, None
         self._estimate = state._replace(theta=wrap(phi - state.psi), theta_dot=rate - psi_dot,
                                         phi=phi, phi_dot=rate)
+        if self.lead_steps > 0:  # the pivot too: the held acceleration over the lead
+            velocity = state.pivot_velocity + held[0] * self.lead_steps * self.dt
+            self._estimate = self._estimate._replace(pivot_velocity=velocity)
         return self._estimate
 
     def record(self, pivot_acceleration: float, normal_force: float) -> None:
@@ -213,6 +236,7 @@ class EstimatingController(RegraspController):
         self.filter = PendulumEKF(bar, cfg)
 
     def update(self, state: PlantState) -> Command:
+        self.filter.lead_steps = self.lead_steps
         cmd = super().update(self.filter.estimate(state))
         self.filter.record(cmd.pivot_acceleration, self.gripper.applied)
         return cmd

@@ -116,6 +116,10 @@ class ArmLimiter:
                  effort_margin: float, brake_decel: float, clamp_margin: float,
                  max_force: float, period: float, x0: float) -> None:
         self.bar, self.env, self.period = bar, env, period
+        #: How long a command may act before the next one does, s: one period in lockstep;
+        #: free-running (a late answer), more (RegraspController.lead_steps). The speed caps
+        #: are met at its end, so a command held longer does not overshoot them.
+        self.horizon = period
         self.effort_margin, self.speed_margin = effort_margin, speed_margin
         self._up, self._down, self.stop_decel = _stop_curves(
             env, bar, phi_goal, speed_margin, effort_margin, brake_decel, clamp_margin,
@@ -130,9 +134,10 @@ class ArmLimiter:
         self._vl = [float(v) for v in env.velocity_limit]
         self._el = [float(v) for v in env.effort_limit]
 
-    def observe(self, v: float) -> None:
-        """Advance the pivot position with the measured velocity (trapezoidal)."""
-        self.x += 0.5 * (self._v + v) * self.period
+    def observe(self, v: float, periods: int = 1) -> None:
+        """Advance the pivot position with the measured velocity (trapezoidal) over the
+        ``periods`` since the last observed state (more than one free-running, after a gap)."""
+        self.x += 0.5 * (self._v + v) * self.period * periods
         self._v = v
 
     def _cap(self, curve: list[float], x: float) -> float:
@@ -183,7 +188,7 @@ class ArmLimiter:
                  friction: float | None) -> tuple[float, Any, Any, Any, int | None]:
         """The projected command, the Jacobian row and torque map used, and what bound it
         (a joint's torque: its index; the speed or stop curve: -1; nothing: None)."""
-        dt = self.period
+        dt = self.horizon
         xn = x + v * dt
         env = self.env
         row = env.row(x)
