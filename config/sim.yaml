@@ -66,9 +66,9 @@
     command_timeout: 0.5          # s (wall), no valid command while moving -> safe stop
     republish_period: 0.1         # s (wall), re-publish the waiting state this often
     marker_decimation: 33         # publish /swingup/markers every this many steps (30 Hz)
-    record_in_process: false      # true: the bag recorder (node bag_recorder) runs in this
+    record_in_process: true       # the bag recorder (node bag_recorder) runs in this
                                   # process, the 1 kHz topics reach its writer without a
-                                  # DDS reader; then start no separate bag_recorder
+                                  # DDS reader (false: none, or a separate bag_recorder)
     initial_theta: 1.3962634015954636         # rad (80 deg), first episode's bar angle
     initial_pitch: 2.2689280275926285         # rad (130 deg), first episode's gripper pitch
     initial_theta_goal: -1.9198621771937625   # rad (-110 deg), first episode's goal (paper V)

@@ -14,8 +14,10 @@ from rclpy.parameter import Parameter
 from swingup_bringup.nodes import (
     arm_profiles,
     friction_profiles,
+    graph_nodes,
     gripper_profiles,
     rate_overrides,
+    recorder_profiles,
 )
 from swingup_supervisor.regrasp_client import as_dict, build_request, call
 
@@ -23,27 +25,29 @@ from swingup_supervisor.regrasp_client import as_dict, build_request, call
 def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
                 env: dict | None = None, bag_dir: Path | None = None,
                 ideal_arm: bool = False, ideal_gripper: bool = False,
-                control_dt: float | None = None, sim_params: tuple[str, ...] = ()) -> Graph:
-    """The graph without the recorder. One graph per domain at a time: two would talk.
-    ``record``: the supervisor asks a recorder for episode bags, under ``bag_dir`` (the
-    test's, never the checkout's ``bags/``). ``ideal_arm``: the node table's ideal_arm
+                control_dt: float | None = None, sim_params: tuple[str, ...] = (),
+                recorder: str | None = None) -> Graph:
+    """The graph. One graph per domain at a time: two would talk.
+    ``record``: the supervisor asks the recorder for episode bags, under ``bag_dir`` (the
+    test's, never the checkout's ``bags/``); ``recorder``: how the graph records (the node
+    table's ``RECORDERS``; default: the simulator hosts the recorder when ``record``, else
+    none records). ``ideal_arm``: the node table's ideal_arm
     profile (no URDF limits in the simulator, the controller's unlimited law);
     ``ideal_gripper``: its ideal_gripper profile (the paper's instant gripper force).
     ``control_dt``: the graph's control period (``nodes.rate_overrides``), s;
     ``sim_params``: more ``name:=value`` for the simulator."""
     graph = Graph(log_dir=log_dir, env=env or ros_env())
+    recorder = recorder or ("in_process" if record else "off")
+    bags = bag_dir or log_dir / "bags"
     try:
-        # The node table's friction_off, ideal_arm and ideal_gripper profiles, or none.
+        # The node table's friction_off, ideal_arm, ideal_gripper and recorder profiles.
         profiles = (*friction_profiles(friction), *arm_profiles(ideal_arm),
-                    *gripper_profiles(ideal_gripper))
-
-        def rate(node: str) -> list[str]:
-            return [f"{k}:={v}" for k, v in rate_overrides(node, control_dt).items()]
-
-        graph.start("simulator", profiles=profiles, params=[*rate("simulator"), *sim_params])
-        graph.start("controller", profiles=profiles, params=rate("controller"))
-        bags = [f"bag_dir:={bag_dir or log_dir / 'bags'}"]
-        graph.start("supervisor", params=[f"record_episodes:={str(record).lower()}", *bags])
+                    *gripper_profiles(ideal_gripper), *recorder_profiles(recorder))
+        params = {"simulator": list(sim_params), "bag_recorder": [f"bag_root:={bags}"],
+                  "supervisor": [f"record_episodes:={str(record).lower()}", f"bag_dir:={bags}"]}
+        for name in graph_nodes(recorder):
+            rate = [f"{k}:={v}" for k, v in rate_overrides(name, control_dt).items()]
+            graph.start(name, profiles=profiles, params=[*rate, *params.get(name, [])])
     except BaseException:
         graph.stop()  # never leave half a graph running in the test domain
         raise

@@ -17,6 +17,7 @@ import random
 
 import pytest
 
+from swingup_bringup.nodes import PROFILES
 from swingup_controller.algorithm import Phase, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import PendulumEKF, make_controller
@@ -75,9 +76,9 @@ def free_config(control_dt: float, **changes):
     return sim_cfg, dataclasses.replace(cfg, **changes)
 
 
-#: What the graph's free-running controller runs with.
-FREE = {"free_running": True, "estimator": "ekf", "lost_state_periods": 10.0,
-        "grip_margin": 1.2}
+#: The node table's free_running profile, as the controller node gets it.
+FREE = {k.removeprefix("controller."): v
+        for k, v in PROFILES["free_running"]["controller"].items()}
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])

@@ -1,7 +1,10 @@
 """Faults over the real graph (issue 6): nodes killed mid-swing, foreign commands, a crowd.
 
 Each test starts its own graph (simulator, controller, supervisor, bag recorder) in this
-run's domain and stops it at the end, so one test's kill cannot leak into the next.
+run's domain and stops it at the end, so one test's kill cannot leak into the next. The
+recorder here is the stand-alone one over DDS (the node table's ``recorder_dds`` profile):
+these tests kill it, or kill the simulator and expect the episode bag to survive, which the
+recorder the simulator hosts by default cannot (it shares the simulator's fate).
 """
 
 from __future__ import annotations
@@ -26,12 +29,14 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import UInt64
 
-from swingup_bringup.nodes import param_args
+from swingup_bringup.nodes import param_args, recorder_profiles
 from swingup_interfaces.msg import ControllerPhase, GripperCommand, ObjectState, SimStatus
 from swingup_interfaces.srv import Regrasp
 from swingup_supervisor.regrasp_client import as_dict, build_request
 
 pytestmark = pytest.mark.ros
+
+DDS = recorder_profiles("dds")  # the simulator hosts no recorder: a bag_recorder process does
 
 
 @pytest.fixture
@@ -39,7 +44,7 @@ def graph(tmp_path: Path):
     graph = Graph(log_dir=tmp_path / "logs", env=ros_env())
     bags = tmp_path / "bags"
     try:
-        graph.start("simulator")
+        graph.start("simulator", profiles=DDS)
         graph.start("controller")
         graph.start("bag_recorder", params=[f"bag_root:={bags}"])
         graph.start("supervisor", params=[f"bag_dir:={bags}"])
@@ -172,7 +177,7 @@ def test_simulator_killed_mid_swing(client_node, graph, watch) -> None:
     assert "simulator" in result["message"], result["message"]
     assert result["recorded"], result
     assert finalised(result["bag"])["message_count"] > 0
-    graph.start("simulator", name="simulator_1")
+    graph.start("simulator", name="simulator_1", profiles=DDS)
     again = regrasp(client_node, -80.0, 110.0, 130.0)
     assert again["success"], again["message"]
 
@@ -322,7 +327,7 @@ def test_protective_stop_ends_the_regrasp_with_its_reason(client_node, tmp_path:
     client_node.create_subscription(SimStatus, "/swingup/sim/fault", faults.append, latched)
     graph = Graph(log_dir=tmp_path / "logs", env=ros_env())
     try:
-        graph.start("simulator")
+        graph.start("simulator", profiles=DDS)
         graph.start("controller", params=param_args("controller", ("ideal_arm",)))
         graph.start("bag_recorder", params=[f"bag_root:={bags}"])
         graph.start("supervisor", params=[f"bag_dir:={bags}"])

@@ -20,13 +20,13 @@ def test_a_stopped_graph_exits_cleanly(client_node, tmp_path: Path) -> None:
     logs = tmp_path / "logs"
     graph = start_graph(logs, record=True, bag_dir=tmp_path / "bags")
     try:
-        graph.start("bag_recorder", params=[f"bag_root:={tmp_path / 'bags'}"])
         result = regrasp(client_node, 80.0, -110.0, 130.0)
         assert result["success"], result["message"]
         assert result["bag"] and Path(result["bag"]).is_relative_to(tmp_path), result
     finally:
         codes = graph.stop()
-    assert codes == dict.fromkeys(codes, 0) and len(codes) == 4, codes
+    # Three nodes: the simulator hosts the recorder (the default, issue 14).
+    assert codes == dict.fromkeys(codes, 0) and len(codes) == 3, codes
     for log in logs.glob("*.log"):
         text = log.read_text()
         assert "Traceback" not in text and "Exception" not in text, f"{log.name}:\n{text}"

@@ -241,12 +241,13 @@ def _stub_launch(monkeypatch: pytest.MonkeyPatch) -> None:
         monkeypatch.setitem(sys.modules, name, module)
 
 
-@pytest.mark.parametrize(("friction", "ideal_arm", "ideal_gripper", "control_dt"), [
-    ("true", "false", "false", ""), ("false", "false", "false", ""),
-    ("true", "true", "false", ""), ("true", "false", "true", ""),
-    ("true", "false", "false", "0.008")])
+@pytest.mark.parametrize(("friction", "ideal_arm", "ideal_gripper", "control_dt", "recorder"), [
+    ("true", "false", "false", "", "in_process"), ("false", "false", "false", "", "in_process"),
+    ("true", "true", "false", "", "in_process"), ("true", "false", "true", "", "in_process"),
+    ("true", "false", "false", "0.008", "in_process"), ("true", "false", "false", "", "dds"),
+    ("true", "false", "false", "", "off")])
 def test_the_launch_file_builds_the_table_with_stub_launch(
-        friction: str, ideal_arm: str, ideal_gripper: str, control_dt: str,
+        friction: str, ideal_arm: str, ideal_gripper: str, control_dt: str, recorder: str,
         monkeypatch: pytest.MonkeyPatch) -> None:
     """With stub launch modules (no launch wheels here): not ``ros2 launch`` itself."""
     _stub_launch(monkeypatch)
@@ -258,12 +259,17 @@ def test_the_launch_file_builds_the_table_with_stub_launch(
     *arguments, opaque = description.args[0]
     defaults = {a.args[0]: a.kwargs["default_value"] for a in arguments}
     assert defaults == {"friction": "true", "ideal_arm": "false", "ideal_gripper": "false",
-                        "control_dt": ""}
+                        "control_dt": "", "recorder": "in_process", "free_running": "false"}
     started = opaque.kwargs["function"]({"friction": friction, "ideal_arm": ideal_arm,
                                          "ideal_gripper": ideal_gripper,
-                                         "control_dt": control_dt})
-    assert [n.kwargs["name"] for n in started] == list(NODES)
-    for node, (name, spec_) in zip(started, NODES.items(), strict=True):
+                                         "control_dt": control_dt, "recorder": recorder,
+                                         "free_running": "false"})
+    # Issue 14: the simulator hosts the recorder by default, so no bag_recorder process;
+    # recorder:=dds starts it (and the simulator hosts none), recorder:=off records nothing.
+    names = [n for n in NODES if n != "bag_recorder" or recorder == "dds"]
+    assert [n.kwargs["name"] for n in started] == names == table.graph_nodes(recorder)
+    for node, name in zip(started, names, strict=True):
+        spec_ = NODES[name]
         assert (node.kwargs["package"], node.kwargs["executable"]) == (spec_.package,
                                                                        spec_.executable)
         files = [p for p in node.kwargs["parameters"] if isinstance(p, str)]
@@ -271,7 +277,8 @@ def test_the_launch_file_builds_the_table_with_stub_launch(
         extra = [p for p in node.kwargs["parameters"] if isinstance(p, dict)]
         want = {**table.overrides(name, (*table.friction_profiles(friction),
                                          *table.arm_profiles(ideal_arm),
-                                         *table.gripper_profiles(ideal_gripper))),
+                                         *table.gripper_profiles(ideal_gripper),
+                                         *table.recorder_profiles(recorder))),
                 **table.rate_overrides(name, control_dt)}
         assert extra == ([want] if want else [])
     by_name = {n.kwargs["name"]: n.kwargs["parameters"] for n in started}
@@ -284,6 +291,10 @@ def test_the_launch_file_builds_the_table_with_stub_launch(
         assert by_name["simulator"][-1] == {"sim.control_dt": 0.008}
         assert by_name["controller"][-1] == {"controller.control_period_s": 0.008}
         assert "control_dt" not in str(by_name["supervisor"])
+    if recorder != "in_process":  # the stand-alone recorder, or none: the simulator hosts none
+        assert by_name["simulator"][-1]["record_in_process"] is False
+    else:
+        assert "record_in_process" not in str(by_name["simulator"])  # sim.yaml's true
     if ideal_gripper == "true":
         assert by_name["simulator"][-1] == {"sim.gripper": "ideal"}
         assert by_name["controller"][-1] == {"controller.gripper_tau_s": 0.0,

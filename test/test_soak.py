@@ -22,7 +22,8 @@ def test_ten_regrasps_back_to_back_leak_nothing(tmp_path) -> None:
     report = json.loads(done.stdout.strip().splitlines()[-1])
     assert done.returncode == 0, done.stdout + done.stderr[-2000:]
     assert report["regrasps"] == 10 and not report["failures"]
-    assert set(report["nodes"]) == {"simulator", "controller", "supervisor", "bag_recorder"}
+    # The simulator hosts the recorder (the default, issue 14): no bag_recorder process.
+    assert set(report["nodes"]) == {"simulator", "controller", "supervisor"}
     for name, row in report["nodes"].items():
         assert row["rss_growth"] < 0.10, name
         assert row["fds"][1] <= row["fds"][0] and row["threads"][1] <= row["threads"][0], name

@@ -3,7 +3,8 @@
 With no arguments it runs the paper's first case: 80 deg -> -110 deg at pitch 130 deg,
 Gamma = 80, delta = 5 (config/controller.yaml), friction on, on the UR5 with its URDF
 limits enforced (``--ideal-arm``: the paper's ideal arm). It starts the simulator, the
-controller, the supervisor and the bag recorder as processes, requests the regrasp over
+controller and the supervisor as processes (the simulator hosts the bag recorder;
+``--recorder dds``: a ``bag_recorder`` process instead), requests the regrasp over
 ``/swingup/regrasp``, prints the result, and stops every node (SIGINT first, so the bag is
 finalised). Ctrl-C or SIGTERM at any moment does the same. Exit code 0 only on success.
 """
@@ -23,9 +24,12 @@ from graph import Graph
 
 from swingup_bringup.nodes import (
     arm_profiles,
+    free_running_profiles,
     friction_profiles,
+    graph_nodes,
     gripper_profiles,
     rate_overrides,
+    recorder_profiles,
     ros_value,
 )
 from swingup_supervisor.regrasp_client import as_dict, build_request, call, describe
@@ -46,10 +50,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--bag", type=Path, metavar="DIR",
                    help="episode bag directory (default: bags/<episode name>)")
     p.add_argument("--no-bag", action="store_true", help="do not record")
-    p.add_argument("--recorder", choices=("dds", "in_process"), default="dds",
-                   help="dds: the bag_recorder node in a process of its own, a DDS reader of "
-                        "every topic (default); in_process: the simulator hosts it "
-                        "(record_in_process), its 1 kHz topics reach the bag without a reader")
+    p.add_argument("--recorder", choices=("in_process", "dds"), default="in_process",
+                   help="in_process: the simulator hosts the bag recorder (record_in_process, "
+                        "the default), its 1 kHz topics reach the bag without a DDS reader; "
+                        "dds: the bag_recorder node in a process of its own, a DDS reader of "
+                        "every topic (for comparison)")
     p.add_argument("--friction", choices=("on", "off"), default="on",
                    help="torsional friction at the pivot (default on, the paper's model)")
     p.add_argument("--ideal-arm", action="store_true",
@@ -66,6 +71,10 @@ def parser() -> argparse.ArgumentParser:
                         "and the controller plans for no lag or delay "
                         "(controller.gripper_tau_s 0, controller.gripper_delay_s 0). Default: "
                         "the gripper as an actuator (config/sim.yaml sim.gripper_*)")
+    p.add_argument("--free-running", action="store_true",
+                   help="the simulator runs in real time holding the last command (a robot "
+                        "driver), the controller answers the newest state behind the EKF "
+                        "(the node table's free_running profile). Default: lockstep")
     p.add_argument("--json", action="store_true",
                    help="last line: one JSON object with the result")
     return p
@@ -89,22 +98,21 @@ def start_graph(graph: Graph, args: argparse.Namespace) -> None:
     # friction:=false): no kinetic friction in the simulator and the paper's bare law;
     # --ideal-arm its ideal_arm profile (ideal_arm:=true): no URDF limits on either side;
     # --ideal-gripper its ideal_gripper profile (ideal_gripper:=true): the instant force.
+    # --recorder dds / --no-bag: the table's recorder_dds / recorder_off profile (recorder:=).
+    recorder = "off" if args.no_bag else args.recorder
     profiles = (*friction_profiles(args.friction), *arm_profiles(args.ideal_arm),
-                *gripper_profiles(args.ideal_gripper))
-    hosted = not args.no_bag and args.recorder == "in_process"
+                *gripper_profiles(args.ideal_gripper), *free_running_profiles(args.free_running),
+                *recorder_profiles(recorder))
 
     def rate(node: str) -> list[str]:
         return [f"{k}:={ros_value(v)}" for k, v in rate_overrides(node, args.control_dt).items()]
 
-    graph.start("simulator", profiles=profiles,
-                params=[f"record_in_process:={'true' if hosted else 'false'}", *rate("simulator")])
-    graph.start("controller", profiles=profiles, params=rate("controller"))
-    if not args.no_bag and not hosted:
-        graph.start("bag_recorder")
     sup_params = [f"record_episodes:={'false' if args.no_bag else 'true'}"]
     if args.bag is not None:
         sup_params.append(f"first_bag_path:={args.bag.resolve()}")
-    graph.start("supervisor", params=sup_params)
+    params = {"supervisor": sup_params}
+    for name in graph_nodes(recorder):
+        graph.start(name, profiles=profiles, params=[*rate(name), *params.get(name, [])])
 
 
 def run(args: argparse.Namespace) -> int:

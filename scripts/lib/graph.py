@@ -26,13 +26,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config"
 try:
-    from swingup_bringup.nodes import NODES, PROFILES, param_args
+    from swingup_bringup.nodes import NODES, PROFILES, graph_nodes, param_args, recorder_profiles
 except ImportError:  # the workspace is not sourced: the table's source is enough
     sys.path.insert(0, str(ROOT / "src" / "swingup_bringup"))
-    from swingup_bringup.nodes import NODES, PROFILES, param_args
+    from swingup_bringup.nodes import NODES, PROFILES, graph_nodes, param_args, recorder_profiles
 
 __all__ = ["NODES", "PROFILES", "Graph", "Process", "command", "die_with_parent",
-           "parent_death_signal", "run_one", "stop_process"]
+           "graph_nodes", "parent_death_signal", "recorder_profiles", "run_one",
+           "stop_process"]
 
 #: prctl option: the signal the kernel sends this process when its parent dies.
 _PR_SET_PDEATHSIG = 1

@@ -14,7 +14,11 @@ runs the whole graph at 500 Hz (the simulator's ``sim.control_dt`` and the contr
 ``scripts/demo --control-dt 0.002``. ``ideal_gripper:=true``
 is its ``ideal_gripper`` profile: the paper's instant gripper force in the simulator
 (``sim.gripper: ideal``) *and* a controller that plans for no lag and no delay, as
-``scripts/demo --ideal-gripper``.
+``scripts/demo --ideal-gripper``. ``recorder:=dds`` records with the stand-alone
+``bag_recorder`` (a DDS reader of every topic) instead of the recorder the simulator hosts
+by default (``record_in_process``), as ``scripts/demo --recorder dds``; ``recorder:=off``
+records nothing. ``free_running:=true`` is the table's ``free_running`` profile, as
+``scripts/demo --free-running``.
 """
 
 from pathlib import Path
@@ -29,10 +33,13 @@ from swingup_bringup.nodes import (
     CONFIG_OWNER,
     NODES,
     arm_profiles,
+    free_running_profiles,
     friction_profiles,
+    graph_nodes,
     gripper_profiles,
     overrides,
     rate_overrides,
+    recorder_profiles,
 )
 
 
@@ -44,8 +51,12 @@ def _nodes(context, *_args, **_kwargs) -> list:
     profiles = (*friction_profiles(LaunchConfiguration("friction").perform(context)),
                 *arm_profiles(LaunchConfiguration("ideal_arm").perform(context)),
                 *gripper_profiles(LaunchConfiguration("ideal_gripper").perform(context)))
+    recorder = LaunchConfiguration("recorder").perform(context)
+    profiles = (*profiles, *recorder_profiles(recorder),
+                *free_running_profiles(LaunchConfiguration("free_running").perform(context)))
     actions = []
-    for name, spec in NODES.items():
+    for name in graph_nodes(recorder):
+        spec = NODES[name]
         parameters: list = [_config(f) for f in spec.files]
         extra = {**overrides(name, profiles),
                  **rate_overrides(name, LaunchConfiguration("control_dt").perform(context))}
@@ -73,5 +84,13 @@ def generate_launch_description() -> LaunchDescription:
                               description="true: the paper's instant gripper force in the "
                                           "simulator (sim.gripper ideal) and a controller "
                                           "that plans for no gripper lag or delay"),
+        DeclareLaunchArgument("recorder", default_value="in_process",
+                              description="in_process: the simulator hosts the bag "
+                                          "recorder (no DDS reader of its 1 kHz topics); "
+                                          "dds: the stand-alone bag_recorder process; off"),
+        DeclareLaunchArgument("free_running", default_value="false",
+                              description="true: the simulator runs in real time holding the "
+                                          "last command, the controller answers the newest "
+                                          "state behind the EKF (issue 14); false: lockstep"),
         OpaqueFunction(function=_nodes),
     ])

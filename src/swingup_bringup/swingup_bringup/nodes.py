@@ -6,7 +6,15 @@ Pure Python (no launch, no rclpy): ``launch/swingup.launch.py`` turns it into la
 ``config/``). Both apply the same profiles, so ``ros2 launch ... friction:=false``,
 ``scripts/demo --friction off`` and the tests' frictionless graph mean the same thing, and
 ``ros2 launch ... ideal_arm:=true`` and ``scripts/demo --ideal-arm`` too, and
-``ideal_gripper:=true`` and ``scripts/demo --ideal-gripper``.
+``ideal_gripper:=true`` and ``scripts/demo --ideal-gripper``, and ``recorder:=dds`` and
+``scripts/demo --recorder dds``.
+
+Recording (issue 14): by default the simulator hosts the bag recorder
+(``record_in_process``, config/sim.yaml), so the graph has no ``bag_recorder`` process and
+its 1 kHz topics reach the bag without a DDS reader. :func:`graph_nodes` is the list a
+graph starts for each way of recording (:data:`RECORDERS`), :func:`recorder_profiles` the
+profiles that go with it: ``dds`` keeps the stand-alone recorder, a DDS reader of every
+topic, for comparison; ``off`` records nothing.
 
 A node started with no parameter file at all runs on the same values (every parameter is
 declared with its default from the shipped file, ``swingup_core.params.shipped``); the files
@@ -74,7 +82,33 @@ PROFILES: dict[str, dict[str, dict[str, Any]]] = {
         "simulator": {"sim.gripper": "ideal"},
         "controller": {"controller.gripper_tau_s": 0.0, "controller.gripper_delay_s": 0.0},
     },
+    # Free-running (issue 14): the simulator steps in real time and holds the last command
+    # (a robot driver); the controller answers the newest state, behind the EKF that
+    # predicts over its measured latency and through skipped steps. A gap of up to 10
+    # periods is late, not lost; the grip keeps 20 % more margin, since the gripper's
+    # command also acts late (1.0 slipped the bar in one of four seeded runs,
+    # test/test_ctrl_free_running.py).
+    "free_running": {
+        "simulator": {"lockstep": False},
+        "controller": {"controller.free_running": True, "controller.estimator": "ekf",
+                       "controller.lost_state_periods": 10.0, "controller.grip_margin": 1.2},
+    },
+    # The stand-alone bag_recorder records (a process of its own, a DDS reader of every
+    # topic): the simulator must not host one too (the two nodes' names would clash).
+    "recorder_dds": {"simulator": {"record_in_process": False}},
+    # Nothing records: the simulator hosts no recorder (no serialising for one per step).
+    "recorder_off": {"simulator": {"record_in_process": False}},
 }
+
+#: How the graph records -> the profiles that say so (the launch file's ``recorder``,
+#: ``scripts/demo --recorder``). The first is the default: the simulator hosts the recorder.
+RECORDERS: dict[str, tuple[str, ...]] = {
+    "in_process": (),
+    "dds": ("recorder_dds",),
+    "off": ("recorder_off",),
+}
+#: The node that only the ``dds`` way of recording starts.
+DDS_RECORDER = "bag_recorder"
 
 
 #: Each node's parameter for the control period (one lockstep step, s). The two must agree
@@ -140,6 +174,33 @@ def gripper_profiles(ideal_gripper: bool | str) -> tuple[str, ...]:
     """The profiles of the launch file's ``ideal_gripper`` argument and of ``scripts/demo
     --ideal-gripper``: ``ideal_gripper`` or none (the gripper as an actuator)."""
     return _switch("ideal_gripper", ideal_gripper)
+
+
+def _recorder(recorder: str) -> str:
+    text = str(recorder).strip().lower() or next(iter(RECORDERS))
+    if text not in RECORDERS:
+        raise ValueError(f"recorder must be one of {', '.join(RECORDERS)}, got {recorder!r}")
+    return text
+
+
+def recorder_profiles(recorder: str) -> tuple[str, ...]:
+    """The profiles of the launch file's ``recorder`` argument and of ``scripts/demo
+    --recorder`` (:data:`RECORDERS`; empty: the default, ``in_process``)."""
+    return RECORDERS[_recorder(recorder)]
+
+
+def graph_nodes(recorder: str = "in_process") -> list[str]:
+    """The :data:`NODES` a graph recording as ``recorder`` starts, in the table's order:
+    the stand-alone ``bag_recorder`` with ``dds`` only (else the simulator hosts the
+    recorder, or nothing records)."""
+    dds = _recorder(recorder) == "dds"
+    return [name for name in NODES if name != DDS_RECORDER or dds]
+
+
+def free_running_profiles(free_running: bool | str) -> tuple[str, ...]:
+    """The profiles of the launch file's ``free_running`` argument and of ``scripts/demo
+    --free-running``: ``free_running`` or none (lockstep)."""
+    return _switch("free_running", free_running)
 
 
 def ros_value(value: Any) -> str:

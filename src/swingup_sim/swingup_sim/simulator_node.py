@@ -30,13 +30,14 @@ Interfaces (reliable QoS, keep-last 10):
   the system clock (``time.time_ns()``) just before the episode's first message (its IDLE
   status, then its first /clock and state): an episode bag starts there.
 
-Recording (``record_in_process``, off by default): the node hosts the bag recorder
+Recording (``record_in_process``, on by default, issue 14): the node hosts the bag recorder
 (:class:`mcap_recorder.in_process.InProcessRecorder`: node ``bag_recorder``, its services,
 status and parameters) on a thread of this process. The four 1 kHz topics (``/clock``, the
 state, the joint states, the command) are serialised at publish (the command: its CDR bytes
 as received) and handed to its writer, so recording them adds no DDS reader, i.e. no
 delivery on the lockstep's critical path; it records every other topic over DDS into the
-same bag. Then start no separate ``bag_recorder`` (the names would clash); ``-p`` values
+same bag. Then start no separate ``bag_recorder`` (the names would clash: the node table's
+``recorder_dds`` profile turns this off for one, ``swingup_bringup.nodes``); ``-p`` values
 naming a recorder parameter (``bag_root``, ``chunk_size``, ...) reach it from this node's
 command line. Stopping the node (SIGINT, SIGTERM) finalises the open bag.
 

@@ -28,7 +28,6 @@ import psutil
 from swingup_studies.bench import tools
 
 CASES = ((80.0, -110.0, 130.0), (-80.0, 110.0, 130.0))
-NODES = ("simulator", "controller", "supervisor", "bag_recorder")
 MEMORY_GROWTH_LIMIT = 0.10
 
 
@@ -60,13 +59,13 @@ def run(args: argparse.Namespace) -> dict:
     from swingup_supervisor.service_call import CallError
 
     bags = args.bags or Path(tempfile.mkdtemp(prefix="swingup-soak-"))
-    graph = tools("graph").Graph(log_dir=bags / "logs")
+    launcher = tools("graph")
+    graph = launcher.Graph(log_dir=bags / "logs")
     report: dict = {"regrasps": 0, "failures": [], "bags": str(bags)}
     try:
-        graph.start("simulator")
-        graph.start("controller")
-        graph.start("bag_recorder", params=[f"bag_root:={bags}"])
-        graph.start("supervisor", params=[f"bag_dir:={bags}"])
+        # The node table's default graph: the simulator hosts the recorder (issue 14).
+        for name in launcher.graph_nodes():
+            graph.start(name, params=[f"bag_dir:={bags}"] if name == "supervisor" else [])
         procs = {p.name: psutil.Process(p.proc.pid) for p in graph.processes}
         rclpy.init()
         node = rclpy.create_node("soak_client")
