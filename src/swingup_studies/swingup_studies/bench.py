@@ -29,9 +29,13 @@ through the project's launcher, ``scripts/lib/graph.py`` (and take their domain 
    a third graph with the stand-alone recorder over DDS runs in the same rounds
    (``ros_recorder_dds_over_off``), so both recording paths are measured in one run;
    ``--recorder dds``: the recording graph is the stand-alone one (as before issue 14).
-3. ``latency``: the simulator free-running (``lockstep:=false``): state publication (its DDS
-   source stamp) to the command's reception (the bench's own DDS reception stamp of the
-   answer with the same step), p50 and p99 over a regrasp. Goal: p99 below one period.
+3. ``latency``: the graph free-running (the node table's ``free_running`` profile, issue 14:
+   the simulator in real time holding the last command, the controller answering the
+   newest state behind the EKF), ``--free-rounds`` regrasps (20): how many succeed, the
+   state publication (its DDS source stamp) to the command's reception (the bench's own
+   DDS reception stamp of the answer with the same step), p50 and p99, and the deadline
+   misses per regrasp (states answered a period late or more, or never). Goal: 19 of 20.
+   ``--control-dt`` sets the period of this graph and of ``ros``'s (500 Hz: 0.002).
 4. ``batch``: regrasps per second (plan + closed loop, no ROS) with one worker process per
    core, and the scaling from 1 to 2 processes. Goal: >= 1.8x.
 5. ``sweep``: the sweep's regrasps per second (pairs of the 30 deg grid, each planned cold)
@@ -70,11 +74,12 @@ RECORDERS = ("in_process", "dds", "off")
 GOALS = {
     "plan_auto_pitch_max_ms": ("<", 1000.0),
     "plan_pitch130_max_ms": ("<", 1000.0),
-    "lib_ratio_to_bare_pinocchio": ("<=", 3.0),
+    # Issue 14's figures (on a 2-core machine at 1.6 s per 5M-iteration Python loop).
+    "lib_ratio_to_bare_pinocchio": ("<=", 2.5),
     "ros_rtf_recorder_on": (">=", 1.0),
-    "ros_fraction_of_pingpong": (">=", 0.70),
-    "ros_recorder_on_over_off": (">=", 0.90),
-    "latency_p99_ms": ("<", 1.0),
+    "ros_fraction_of_pingpong": (">=", 0.60),
+    "ros_recorder_on_over_off": (">=", 0.95),
+    "latency_successes": (">=", 19.0),  # issue 14: of 20 free-running regrasps
     "batch_scaling_2_over_1": (">=", 1.8),
     "sweep_dask_2_over_pool": (">=", 0.90),  # issue 17: Dask's overhead at most 10 %
 }
@@ -553,10 +558,18 @@ class RosGraph:
     """The demo's graph on a domain of its own, plus the bench's client node on it."""
 
     def __init__(self, name: str, recorder: str, work: Path, sim_params: tuple[str, ...] = (),
-                 controller_params: tuple[str, ...] = ()):
+                 controller_params: tuple[str, ...] = (), control_dt: float | None = None,
+                 profiles: tuple[str, ...] = ()):
         """``recorder``: ``in_process`` (the simulator hosts it, ``record_in_process``),
-        ``dds`` (the stand-alone bag_recorder process) or ``off``."""
+        ``dds`` (the stand-alone bag_recorder process) or ``off``; ``control_dt``: the
+        graph's control period, s (None: the shipped one); ``profiles``: the node table's
+        (e.g. ``free_running``)."""
+        from swingup_bringup.nodes import rate_overrides, ros_value
+
         Graph = tools("graph").Graph
+
+        def rate(node: str) -> list[str]:
+            return [f"{k}:={ros_value(v)}" for k, v in rate_overrides(node, control_dt).items()]
 
         if recorder not in RECORDERS:
             raise ValueError(f"recorder {recorder!r}: one of {', '.join(RECORDERS)}")
@@ -566,9 +579,10 @@ class RosGraph:
         self.graph = Graph(log_dir=work / f"logs_{name}", env=node_env(self.domain))
         hosted = "true" if recorder == "in_process" else "false"
         try:
-            self.graph.start("simulator", params=[f"record_in_process:={hosted}",
-                                                  *sim_params])
-            self.graph.start("controller", params=list(controller_params))
+            self.graph.start("simulator", profiles=profiles, params=[
+                f"record_in_process:={hosted}", *rate("simulator"), *sim_params])
+            self.graph.start("controller", profiles=profiles,
+                             params=[*rate("controller"), *controller_params])
             if recorder == "dds":
                 self.graph.start("bag_recorder", params=[f"bag_root:={self.bags}"])
             self.graph.start("supervisor", params=[
@@ -583,9 +597,8 @@ class RosGraph:
         from swingup_interfaces.msg import ControllerPhase
         from swingup_sim.config import SimConfig
 
-        # Steps from the phases' sim stamps: one lockstep step per control period (the
-        # bench keeps the shipped control_dt).
-        self.control_dt = SimConfig().control_dt
+        # Steps from the phases' sim stamps: one lockstep step per control period.
+        self.control_dt = control_dt or SimConfig().control_dt
         # The publisher keeps depth 1; a deeper queue here loses no change between spins.
         self.ros.node.create_subscription(
             ControllerPhase, "/swingup/controller/phase", self._on_phase,
@@ -747,13 +760,16 @@ class PingPong:
 # --------------------------------------------------------------------------- 2. lockstep
 
 
-def bench_ros(rounds: int, work: Path, recorder: str = "in_process") -> dict[str, Any]:
+def bench_ros(rounds: int, work: Path, recorder: str = "in_process",
+              control_dt: float | None = None) -> dict[str, Any]:
     """``on`` records as ``recorder`` says; ``dds`` (when ``on`` is in-process) is the
-    stand-alone recorder's graph, the same rounds: both recording paths in one run."""
+    stand-alone recorder's graph, the same rounds: both recording paths in one run.
+    ``control_dt``: the graphs' control period (None: the shipped one)."""
     progress("ros: starting the graph with the recorder, the graph without, and the echo")
-    graphs = {"on": RosGraph("on", recorder, work), "off": RosGraph("off", "off", work)}
+    graphs = {"on": RosGraph("on", recorder, work, control_dt=control_dt),
+              "off": RosGraph("off", "off", work, control_dt=control_dt)}
     if recorder == "in_process":
-        graphs["dds"] = RosGraph("dds", "dds", work)
+        graphs["dds"] = RosGraph("dds", "dds", work, control_dt=control_dt)
     pingpong = None
     try:
         pingpong = PingPong(work)
@@ -783,7 +799,7 @@ def bench_ros(rounds: int, work: Path, recorder: str = "in_process") -> dict[str
             g.stop()
     from swingup_controller.config import ControllerConfig
 
-    period = ControllerConfig().control_period_s
+    period = control_dt or ControllerConfig().control_period_s
     on = max(x["steps_per_s"] for x in runs["on"])
     off = max(x["steps_per_s"] for x in runs["off"])
     ping = max(pings)
@@ -804,6 +820,7 @@ def bench_ros(rounds: int, work: Path, recorder: str = "in_process") -> dict[str
         }
     return {
         "ros_recorder": recorder,
+        "ros_control_dt_s": period,
         **dds,
         "ros_rtf_recorder_on": on * period,
         "ros_rtf_recorder_off": off * period,
@@ -832,16 +849,19 @@ def bench_ros(rounds: int, work: Path, recorder: str = "in_process") -> dict[str
 # --------------------------------------------------------------------------- 3. latency
 
 
-def bench_latency(rounds: int, work: Path, recorder: str = "in_process") -> dict[str, Any]:
+def bench_latency(rounds: int, work: Path, recorder: str = "in_process",
+                  control_dt: float | None = None) -> dict[str, Any]:
+    """The node table's ``free_running`` profile (issue 14): the simulator in real time
+    holding the last command, the controller answering the newest state behind the EKF.
+    Per regrasp: its outcome, the state -> command latency (p50, p99) and the deadline
+    misses: regrasp states answered a period late or more, or never (skipped)."""
     from rclpy.serialization import deserialize_message
 
     from swingup_interfaces.msg import GripperCommand, ObjectState
 
-    progress("latency: starting the graph (recorder on) with a free-running simulator")
-    # Free-running, a command acts one period late at best (the latest one is held), more
-    # when the graph falls behind: the regrasp may abort (linear slip, lost states). The
-    # latency is measured over the steps it ran, whatever its outcome (reported).
-    g = RosGraph("free", recorder, work, sim_params=("lockstep:=false",))
+    progress("latency: starting the graph (recorder on), free-running")
+    g = RosGraph("free", recorder, work, control_dt=control_dt, profiles=("free_running",))
+    period = g.control_dt
     states: list[tuple[bytes, dict]] = []
     commands: list[tuple[bytes, dict]] = []
     # The observer: raw subscriptions (no deserialisation while it runs) on a node that no
@@ -865,6 +885,8 @@ def bench_latency(rounds: int, work: Path, recorder: str = "in_process") -> dict
     lat: list[float] = []
     pub_lat: list[float] = []
     outcomes: list[bool] = []
+    misses: list[int] = []  # per regrasp: states answered late (>= a period) or never
+    answered: list[int] = []
     cpu: dict[str, float] = {}
     try:
         g.regrasp()  # warm: discovery, the recorder's subscriptions
@@ -878,6 +900,8 @@ def bench_latency(rounds: int, work: Path, recorder: str = "in_process") -> dict
                 m = deserialize_message(raw, ObjectState)
                 sent.setdefault((m.episode, m.step), info["source_timestamp"])
             n0 = len(lat)
+            steps: list[int] = []
+            late = 0
             for raw, info in commands:
                 c = deserialize_message(raw, GripperCommand)
                 if c.phase in (GripperCommand.IDLE, GripperCommand.DONE,
@@ -887,13 +911,19 @@ def bench_latency(rounds: int, work: Path, recorder: str = "in_process") -> dict
                 if t_state is not None:
                     lat.append((info["received_timestamp"] - t_state) * 1e-6)
                     pub_lat.append((info["source_timestamp"] - t_state) * 1e-6)
+                    late += lat[-1] >= period * 1e3
+                    steps.append(c.step)
+            skipped = max(steps) - min(steps) + 1 - len(set(steps)) if steps else 0
+            misses.append(late + skipped)
+            answered.append(len(steps))
             outcomes.append(res["success"])
             if res.get("cpu_us_per_step"):
                 cpu = res["cpu_us_per_step"]
             verdict = "success" if res["success"] else f"FAILED ({res['message']})"
             progress(f"latency round {r + 1}/{rounds}: regrasp {verdict}, {len(lat) - n0} "
                      f"commands, p50 {_pct(lat[n0:], 50):.3f} ms, p99 "
-                     f"{_pct(lat[n0:], 99):.3f} ms")
+                     f"{_pct(lat[n0:], 99):.3f} ms, {misses[-1]} deadline misses "
+                     f"({skipped} states skipped)")
     finally:
         observer.destroy_node()
         g.stop()
@@ -904,10 +934,23 @@ def bench_latency(rounds: int, work: Path, recorder: str = "in_process") -> dict
         "latency_to_command_publish_p99_ms": _pct(pub_lat, 99),
         "latency_samples": len(lat),
         "latency_regrasps_succeeded": f"{sum(outcomes)}/{len(outcomes)}",
+        "latency_successes": sum(outcomes),
+        "latency_regrasps": len(outcomes),
+        "latency_control_dt_s": period,
+        "latency_deadline_misses_per_regrasp": misses,
+        "latency_deadline_miss_share": sum(misses) / max(1, sum(answered) + sum(misses)),
         # CPU the graph's nodes need per 1 ms step (a full regrasp): over the cores' 1 ms
         # each (and what other users leave of them), free-running cannot keep real time.
         "latency_cpu_us_per_step": cpu,
     }
+
+
+def python_loop_s() -> float:
+    """The machine's quick CPU figure: a 5M-iteration empty Python loop, wall s."""
+    t0 = time.perf_counter()
+    for _ in range(5_000_000):
+        pass
+    return time.perf_counter() - t0
 
 
 def _pct(values: list[float], q: float) -> float:
@@ -948,6 +991,8 @@ TABLE = [
     ("ros_recorder_dds_over_off", "  recorder over DDS / off step rate*", "{:.0%}"),
     ("latency_p50_ms", "free-running state -> command p50, ms", "{:.3f}"),
     ("latency_p99_ms", "free-running state -> command p99, ms", "{:.3f}"),
+    ("latency_successes", "free-running regrasps succeeded", "{:d}"),
+    ("latency_deadline_miss_share", "  states answered late or never", "{:.1%}"),
     ("batch_regrasps_per_s", "batch regrasps/s, all cores", "{:.1f}"),
     ("batch_scaling_2_over_1", "  scaling 1 -> 2 processes", "{:.2f}x"),
     ("sweep_regrasps_per_s_pool", "sweep regrasps/s, process pool", "{:.2f}"),
@@ -987,6 +1032,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="how the recording graphs record: the simulator hosts the recorder "
                         "(in_process, then a DDS recorder's graph runs alongside in 'ros') "
                         "or the stand-alone bag_recorder (dds)")
+    p.add_argument("--control-dt", type=float, metavar="S",
+                   help="control period of the ros and latency graphs, s (0.002: 500 Hz, "
+                        "0.008: 125 Hz; default the shipped one)")
+    p.add_argument("--free-rounds", type=int, default=20,
+                   help="free-running regrasps in 'latency' (default 20)")
     p.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.echo:
@@ -996,14 +1046,16 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     work = Path(tempfile.mkdtemp(prefix="swingup-bench-"))
     figures: dict[str, Any] = {"machine_cores": os.cpu_count(),
+                               "machine_python_loop_s": python_loop_s(),
                                "load_average_at_start": os.getloadavg()[0]}
     errors: dict[str, str] = {}
     steps = [("plan", lambda: bench_plan(args.rounds)),
              ("lib", lambda: bench_library(args.rounds)),
              ("batch", lambda: bench_batch(args.rounds, 8 * (os.cpu_count() or 1))),
              ("sweep", lambda: bench_sweep(args.rounds)),
-             ("ros", lambda: bench_ros(args.rounds, work, args.recorder)),
-             ("latency", lambda: bench_latency(args.rounds, work, args.recorder))]
+             ("ros", lambda: bench_ros(args.rounds, work, args.recorder, args.control_dt)),
+             ("latency", lambda: bench_latency(args.free_rounds, work, args.recorder,
+                                               args.control_dt))]
     try:
         for name, fn in steps:
             if name not in sections:
