@@ -84,14 +84,14 @@ PROFILES: dict[str, dict[str, dict[str, Any]]] = {
     },
     # Free-running (issue 14): the simulator steps in real time and holds the last command
     # (a robot driver); the controller answers the newest state, behind the EKF that
-    # predicts over its measured latency and through skipped steps. A gap of up to 10
-    # periods is late, not lost; the grip keeps 20 % more margin, since the gripper's
-    # command also acts late (1.0 slipped the bar in one of four seeded runs,
-    # test/test_ctrl_free_running.py).
+    # predicts over its measured latency and through skipped steps. A gap of up to 25
+    # periods is late, not lost (a 38 ms stall at 500 Hz was seen on a loaded 2-core VM);
+    # the grip keeps 20 % more margin, since the gripper's command also acts late (1.0
+    # slipped the bar in one of four seeded runs, test/test_ctrl_free_running.py).
     "free_running": {
         "simulator": {"lockstep": False},
         "controller": {"controller.free_running": True, "controller.estimator": "ekf",
-                       "controller.lost_state_periods": 10.0, "controller.grip_margin": 1.2},
+                       "controller.lost_state_periods": 25.0, "controller.grip_margin": 1.2},
     },
     # The stand-alone bag_recorder records (a process of its own, a DDS reader of every
     # topic): the simulator must not host one too (the two nodes' names would clash).

@@ -105,7 +105,7 @@ RELEASE_DRAG = 0.25
 
 #: Free-running: periods a command may act beyond its period and the measured lead (the lead
 #: is a mean; an answer later than it holds the command that much longer), 1.
-FREE_RUNNING_SLACK = 1
+FREE_RUNNING_SLACK = 2  # 1 still met the elbow's limit x1.0003 on the graph at 500 Hz
 
 
 class Phase(IntEnum):

@@ -28,10 +28,9 @@ Free-running (``controller.free_running``, issue 14; the node table's ``free_run
 profile, with the simulator's ``lockstep: false``): the simulator steps in real time and
 holds the last command, so this node answers the *newest* state only (a keep-last-1
 subscription: states that queued behind a slow answer are dropped, and an older or repeated
-one is not answered), and measures each answer's latency (the state's DDS source stamp to
-this command's publish, plus the state's delivery time once more for the command's way
-back, :mod:`swingup_controller.latency`). With the EKF (``controller.estimator: ekf``) the
-estimate is predicted over that latency (``PendulumEKF.lead_steps``, whole periods) and
+one is not answered), and measures each answer's latency (from the steps the plant moved on
+meanwhile, plus the answer's own time, :mod:`swingup_controller.latency`). With the EKF
+(``controller.estimator: ekf``) the estimate is predicted over that latency (whole periods) and
 through the steps skipped; at the end of each regrasp the node logs its latency p50/p99,
 the deadline misses (answers that acted a period late or more) and the states skipped.
 """
@@ -233,20 +232,27 @@ class ControllerNode(Node):
             self._on_phase_change(msg)
         self._pub.publish(out)
 
-    def _on_state_free(self, msg: ObjectState, info: dict) -> None:
+    def _on_state_free(self, msg: ObjectState) -> None:
         """Free-running: answer the newest state, predicted over the measured latency."""
+        received = time.time_ns()
         last = self._last_msg
         if last is not None and last.episode == msg.episode and msg.step <= last.step:
             return  # older than (or the same as) the state answered last: the plant moved on
-        ekf = getattr(self.controller, "filter", None)
-        if ekf is not None:
-            ekf.lead_steps = self._latency.lead_steps
+        self.controller.lead_steps = self._latency.lead_steps
         self._on_state(msg)
         sent = time.time_ns()
-        source = info["source_timestamp"]
-        latency = (sent - source + max(0, info["received_timestamp"] - source)) * 1e-9
+        # Latency from the steps: the plant moved gap periods on while the last answer was
+        # made (this state is the newest out), so the last answer took about gap - 1
+        # periods beyond its own; this one's own time is added. Not from the clocks: the
+        # sim stamp falls behind the wall clock whenever the simulator drops a backlog, and
+        # rclpy's EventsExecutor fails on a callback taking the MessageInfo (DDS stamps:
+        # "SystemError: null argument to internal routine").
+        same = last is not None and last.episode == msg.episode
+        gap = msg.step - last.step if same else 1
         if self.controller.active:
-            self._latency.observe(int(msg.step), latency)
+            # The first answer of a regrasp: its gap is the arming's time, not an answer's.
+            waited = (gap - 1) * self.cfg.control_period_s if self._latency.samples else 0.0
+            self._latency.observe(int(msg.step), waited + (sent - received) * 1e-9)
 
     def _on_phase_change(self, msg: ObjectState | None) -> None:
         self._phase = self.controller.phase
@@ -347,9 +353,10 @@ class ControllerNode(Node):
         self._latency.reset()  # the lead (its running mean) carries over between regrasps
         self._on_phase_change(self._last_msg)
         last = self._last_msg
-        if last is not None and last.episode == request.episode:
+        if last is not None and last.episode == request.episode and not self.cfg.free_running:
             # The simulator holds this state (idle); answer it now with the impact rather
-            # than when it is next re-published.
+            # than when it is next re-published. Free-running it did not wait: arming took
+            # wall time (the limiter's envelope), so the newest state starts the impact.
             self._on_state(last)
         return True, message
 

@@ -82,8 +82,9 @@ class AnswerLatency:
         if not math.isfinite(latency_s):
             return
         self.samples.append(latency_s)
-        self._mean = latency_s if math.isnan(self._mean) else (
-            self._mean + MEAN_WEIGHT * (latency_s - self._mean))
+        # One stall (a descheduled process) must not move the lead for the next 20 answers.
+        x = min(latency_s, MAX_LEAD * self.period)
+        self._mean = x if math.isnan(self._mean) else self._mean + MEAN_WEIGHT * (x - self._mean)
 
     def summary(self) -> LatencySummary:
         ms = [x * 1e3 for x in self.samples]
