@@ -1,4 +1,4 @@
-"""The ``controller`` node: Algorithm 1 in lockstep with the simulator.
+"""The ``controller`` node: Algorithm 1 in lockstep with the simulator, or free-running.
 
 - subscribes ``/swingup/object_state`` (ObjectState) and answers *every* state on
   ``/swingup/command`` (GripperCommand) with its step and episode copied: the simulator
@@ -23,6 +23,16 @@ on rclpy's EventsExecutor (:func:`swingup_core.ros_params.spin_events`), several
 cheaper per message than ``rclpy.spin``. The action server works there: a goal is armed in
 its accepted callback and executed (its result returned) when the regrasp ends, so no
 coroutine waits in the executor (see ``_on_accepted``).
+
+Free-running (``controller.free_running``, issue 14; the node table's ``free_running``
+profile, with the simulator's ``lockstep: false``): the simulator steps in real time and
+holds the last command, so this node answers the *newest* state only (a keep-last-1
+subscription: states that queued behind a slow answer are dropped, and an older or repeated
+one is not answered), and measures each answer's latency (from the steps the plant moved on
+meanwhile, plus the answer's own time, :mod:`swingup_controller.latency`). With the EKF
+(``controller.estimator: ekf``) the estimate is predicted over that latency (whole periods) and
+through the steps skipped; at the end of each regrasp the node logs its latency p50/p99,
+the deadline misses (answers that acted a period late or more) and the states skipped.
 """
 
 from __future__ import annotations
@@ -30,6 +40,7 @@ from __future__ import annotations
 import functools
 import math
 import sys
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,6 +52,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from swingup_controller.algorithm import Phase, Record, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import make_controller
+from swingup_controller.latency import AnswerLatency
 from swingup_controller.outcome import Reason, Verdict
 from swingup_core import ros_params
 from swingup_core.bar import BarParams
@@ -177,7 +189,14 @@ class ControllerNode(Node):
         self._out = GripperCommand()
         self._pub_phase = self.create_publisher(ControllerPhase, PHASE_TOPIC, LATCHED,
                                                 event_callbacks=quiet)
-        self.create_subscription(ObjectState, "/swingup/object_state", self._on_state, QOS)
+        self._latency = AnswerLatency(self.cfg.control_period_s)
+        if self.cfg.free_running:  # the newest state only: a queue would only add latency
+            newest = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                                history=HistoryPolicy.KEEP_LAST, depth=1)
+            self.create_subscription(ObjectState, "/swingup/object_state",
+                                     self._on_state_free, newest)
+        else:
+            self.create_subscription(ObjectState, "/swingup/object_state", self._on_state, QOS)
         self._server = ActionServer(
             self, ExecuteRegrasp, EXECUTE_ACTION, execute_callback=_unexpected,
             goal_callback=lambda _goal: GoalResponse.ACCEPT,
@@ -213,6 +232,28 @@ class ControllerNode(Node):
             self._on_phase_change(msg)
         self._pub.publish(out)
 
+    def _on_state_free(self, msg: ObjectState) -> None:
+        """Free-running: answer the newest state, predicted over the measured latency."""
+        received = time.time_ns()
+        last = self._last_msg
+        if last is not None and last.episode == msg.episode and msg.step <= last.step:
+            return  # older than (or the same as) the state answered last: the plant moved on
+        self.controller.lead_steps = self._latency.lead_steps
+        self._on_state(msg)
+        sent = time.time_ns()
+        # Latency from the steps: the plant moved gap periods on while the last answer was
+        # made (this state is the newest out), so the last answer took about gap - 1
+        # periods beyond its own; this one's own time is added. Not from the clocks: the
+        # sim stamp falls behind the wall clock whenever the simulator drops a backlog, and
+        # rclpy's EventsExecutor fails on a callback taking the MessageInfo (DDS stamps:
+        # "SystemError: null argument to internal routine").
+        same = last is not None and last.episode == msg.episode
+        gap = msg.step - last.step if same else 1
+        if self.controller.active:
+            # The first answer of a regrasp: its gap is the arming's time, not an answer's.
+            waited = (gap - 1) * self.cfg.control_period_s if self._latency.samples else 0.0
+            self._latency.observe(int(msg.step), waited + (sent - received) * 1e-9)
+
     def _on_phase_change(self, msg: ObjectState | None) -> None:
         self._phase = self.controller.phase
         event = self._publish_phase(msg)
@@ -225,6 +266,8 @@ class ControllerNode(Node):
             handle.publish_feedback(feedback)
         if self._phase in _ENDED:
             self._run = None
+            if self.cfg.free_running:
+                self.get_logger().info(f"free-running: {self._latency.summary().describe()}")
             result = self._result(event)
             for handle in run.handles:
                 handle.execute(functools.partial(_finish, result))
@@ -305,11 +348,15 @@ class ControllerNode(Node):
             self._run.handles.append(handle)  # the same goal again (a client's retry)
             return True, message
         self._run = _Run(goal, [handle])
+        if self._latency.period != self.cfg.control_period_s:
+            self._latency = AnswerLatency(self.cfg.control_period_s)
+        self._latency.reset()  # the lead (its running mean) carries over between regrasps
         self._on_phase_change(self._last_msg)
         last = self._last_msg
-        if last is not None and last.episode == request.episode:
+        if last is not None and last.episode == request.episode and not self.cfg.free_running:
             # The simulator holds this state (idle); answer it now with the impact rather
-            # than when it is next re-published.
+            # than when it is next re-published. Free-running it did not wait: arming took
+            # wall time (the limiter's envelope), so the newest state starts the impact.
             self._on_state(last)
         return True, message
 
