@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
@@ -326,3 +327,35 @@ def test_a_kicked_probe_identifies_a_bar_that_hangs_still() -> None:
     assert abs(sim.state.pivot_velocity) < 1e-6 and sim.stats.linear_slip_events == 0
     _, travel = ident.budget(CFG, NOMINAL, DT, start.phi)
     assert found.probe_travel_m <= travel
+
+
+#: What a cell measures, per ProbeRun's doc: the controller node builds its samples from
+#: ObjectState and /joint_states with these fields only.
+SAMPLE_FIELDS = ("t", "joint_positions", "joint_velocities", "joint_efforts", "theta",
+                 "theta_dot", "psi", "phi", "pivot_position", "pivot_acceleration",
+                 "normal_force")
+
+
+def test_the_probe_stepper_and_run_probe_give_the_same_estimates() -> None:
+    """The controller's PROBE phase steps a ProbeRun one sample at a time from the measured
+    fields only (no plant object); run_probe drives the simulator. Same bar, same start,
+    no noise: the same commands, the same log and the same estimates, to the bit."""
+    headless = Simulator(OFF)
+    headless.reset(THETA0, PITCH)
+    reference = ident.run_probe(headless, CFG, NOMINAL)
+    sim = Simulator(OFF)
+    state = sim.reset(THETA0, PITCH)
+    probe = ident.ProbeRun(CFG, NOMINAL, DT)
+    steps = 0
+    while (command := probe.step(SimpleNamespace(
+            **{k: getattr(state, k) for k in SAMPLE_FIELDS}))) is not None:
+        state = sim.step(*command)
+        steps += 1
+    assert probe.done and probe.step(state) is None  # over: no more commands
+    data = probe.data
+    assert steps == len(data.t) - 1 == len(reference.t) - 1
+    for name in ("t", "q", "v", "tau", "theta", "a", "f_n", "clamped", "swing"):
+        np.testing.assert_array_equal(getattr(data, name), getattr(reference, name), name)
+    found = ident.identify(sim.arm, data, CFG, NOMINAL)
+    assert found == ident.identify(headless.arm, reference, CFG, NOMINAL)
+    assert abs(found.mass.relative_error(OFF.mass)) < BOUNDS["mass"]

@@ -78,7 +78,7 @@ import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -175,6 +175,53 @@ class ProbeData:
         settle, clamped and still (the regrasp's start; one sample would carry the noise)."""
         after = np.flatnonzero(self.swing)[-1] + 1 if self.swing.any() else len(self.t) - 1
         return float(np.mean(np.unwrap(self.theta[after:])))
+
+
+class ArmSample(NamedTuple):
+    """What a cell measures at one control step besides Algorithm 1's state (SI units):
+    the arm's joint positions, velocities and efforts (``/joint_states``: the arm's joints
+    first; the wrist carries the bar's load), the pivot's horizontal position and realised
+    acceleration (the arm's encoders) and the jaws' force (the gripper's feedback), at sim
+    time ``t`` (the state's: the controller pairs the two by it)."""
+
+    t: float
+    joint_positions: tuple[float, ...]
+    joint_velocities: tuple[float, ...]
+    joint_efforts: tuple[float, ...]
+    pivot_position: float
+    pivot_acceleration: float
+    normal_force: float
+
+    @classmethod
+    def of(cls, state: Any) -> ArmSample:
+        """From a state with these fields (the simulator's ``SimState``)."""
+        return cls(state.t, tuple(state.joint_positions), tuple(state.joint_velocities),
+                   tuple(state.joint_efforts), state.pivot_position, state.pivot_acceleration,
+                   state.normal_force)
+
+
+class ProbeSample(NamedTuple):
+    """One step of the probe's input (:class:`ProbeRun`): Algorithm 1's measured bar
+    angles and the :class:`ArmSample` of the same step."""
+
+    t: float
+    theta: float
+    theta_dot: float
+    phi: float
+    psi: float
+    joint_positions: tuple[float, ...]
+    joint_velocities: tuple[float, ...]
+    joint_efforts: tuple[float, ...]
+    pivot_position: float
+    pivot_acceleration: float
+    normal_force: float
+
+    @classmethod
+    def of(cls, state: Any, arm: ArmSample) -> ProbeSample:
+        """From a ``PlantState`` (theta, theta_dot, phi, psi) and the arm's sample."""
+        return cls(arm.t, state.theta, state.theta_dot, state.phi, state.psi,
+                   arm.joint_positions, arm.joint_velocities, arm.joint_efforts,
+                   arm.pivot_position, arm.pivot_acceleration, arm.normal_force)
 
 
 @dataclass(frozen=True)
@@ -300,11 +347,71 @@ def budget(cfg: ProbeConfig, nominal: BarParams, dt: float, phi0: float
     return steps * dt + cfg.half_swings * half_period, travel
 
 
+class ProbeRun:
+    """The probe as control steps: fed one measured sample a step, it answers one command.
+
+    Each :meth:`step` takes what the cell measured after the last command (the first: the
+    bar held at rest at its initial angle, before any command) and returns the next
+    ``(pivot acceleration m/s^2, per-jaw force N)``, or None once the probe is over (the
+    bar clamped and still again; :attr:`data` then holds the log). A sample is anything
+    with :class:`ProbeSample`'s fields (the pivot's acceleration the one realised over the
+    last period): the simulator's ``SimState``, or the controller's ``ProbeSample`` of
+    ObjectState + /joint_states.
+    :func:`run_probe` drives a plant with it (headless), the controller's PROBE phase
+    over the graph: one code path. The script is that of :func:`run_probe`'s doc;
+    raises RuntimeError if the swing runs past ``swing_timeout_s``.
+    """
+
+    def __init__(self, cfg: ProbeConfig, nominal: BarParams, dt: float,
+                 direction: float = 1.0) -> None:
+        self.cfg, self.nominal, self.dt, self.direction = cfg, nominal, dt, direction
+        self._log: list[tuple[Any, int]] = []  # (sample, part: 0 none, 1 clamped, 2 swing)
+        self._script: Any = None
+        self._part = 0
+        self.done = False
+
+    def step(self, sample: Any) -> tuple[float, float] | None:
+        """Log ``sample`` (the state after the last command) and answer the next command."""
+        if self.done:
+            return None
+        self._log.append((sample, self._part))
+        try:
+            if self._script is None:
+                self._script = self._commands(sample)
+                a, force, self._part = next(self._script)
+            else:
+                a, force, self._part = self._script.send(sample)
+        except StopIteration:
+            self.done = True
+            return None
+        return a, force
+
+    @property
+    def data(self) -> ProbeData:
+        """The log so far as :class:`ProbeData`."""
+        return _as_data(self._log, self.dt)
+
+    def _commands(self, first: Any) -> Any:
+        """The script: yields (a, f_N, part) and is sent the sample that command led to."""
+        cfg, dt, nominal = self.cfg, self.dt, self.nominal
+        for a in excitation(cfg, dt, self.direction):
+            yield float(a), cfg.clamp_force, 1
+        for _ in range(round(cfg.settle_s / dt)):
+            yield 0.0, cfg.clamp_force, 1
+        force = swing_force(cfg, nominal, first.phi)
+        if needs_kick(cfg, nominal, first.phi):
+            for a in kick(cfg, dt, first.phi):
+                yield float(a), force, 2
+        yield from _loosened_swing(cfg, dt, force)
+        for _ in range(round(cfg.settle_s / dt)):
+            yield 0.0, cfg.clamp_force, 0
+
+
 def run_probe(plant: Any, cfg: ProbeConfig, nominal: BarParams,
               direction: float = 1.0) -> ProbeData:
     """Drive ``plant`` (a plant after its reset, bar held at rest: anything with
     ``step(a, f_N)`` returning a state with the simulator's ``SimState`` fields, e.g. the
-    simulator seen through sensor noise) through the probe, and log it.
+    simulator seen through sensor noise) through the probe (:class:`ProbeRun`), and log it.
 
     The loosened swing ends at the ``half_swings``-th turning point, found on the moving
     average (``rate_window`` samples) of the measured theta_dot as it happens (half a
@@ -314,42 +421,25 @@ def run_probe(plant: Any, cfg: ProbeConfig, nominal: BarParams,
     by a pivot pulse (:func:`kick`) at the swing's force. Raises RuntimeError if the swing
     runs past ``swing_timeout_s``.
     """
-    state = plant.state
-    dt = plant.cfg.control_dt
-    log: list[tuple[Any, int]] = [(state, 0)]  # (state, part: 0 none, 1 clamped, 2 swing)
-
-    def hold(a: float, force: float, part: int) -> Any:
-        s = plant.step(a, force)
-        log.append((s, part))
-        return s
-
-    for a in excitation(cfg, dt, direction):
-        hold(float(a), cfg.clamp_force, 1)
-    for _ in range(round(cfg.settle_s / dt)):
-        hold(0.0, cfg.clamp_force, 1)
-    force = swing_force(cfg, nominal, state.phi)
-    if needs_kick(cfg, nominal, state.phi):
-        for a in kick(cfg, dt, state.phi):
-            hold(float(a), force, 2)
-    _loosened_swing(plant, cfg, force, hold)
-    for _ in range(round(cfg.settle_s / dt)):
-        hold(0.0, cfg.clamp_force, 0)
-    return _as_data(log, dt)
+    probe = ProbeRun(cfg, nominal, plant.cfg.control_dt, direction)
+    command = probe.step(plant.state)
+    while command is not None:
+        command = probe.step(plant.step(*command))
+    return probe.data
 
 
-def _loosened_swing(plant: Any, cfg: ProbeConfig, force: float,
-                    hold: Callable[[float, float, int], Any]) -> None:
+def _loosened_swing(cfg: ProbeConfig, dt: float, force: float) -> Any:
     """Part (b): f_N = ``force`` with the pivot still until the last turning point: the
     moving average of theta_dot changes sign after it has passed ``_TURN_FACTOR`` x
     ``stuck_rate`` the other way (noise flips it back and forth near a turning point, and
-    through a slow start from near upright; neither counts)."""
-    dt = plant.cfg.control_dt
+    through a slow start from near upright; neither counts). A generator of commands
+    (a, f_N, part) sent the sample each led to (:meth:`ProbeRun._commands`)."""
     window = cfg.rate_window
     threshold = _TURN_FACTOR * cfg.stuck_rate
     rates: list[float] = []
     turns, still, armed, direction = 0, 0, False, 0.0
     for _ in range(round(cfg.swing_timeout_s / dt)):
-        s = hold(0.0, force, 2)
+        s = yield 0.0, force, 2
         rates.append(s.theta_dot)
         if len(rates) < window:
             continue
