@@ -239,7 +239,8 @@ def test_plot_reads_the_series_and_the_phases(episode_bag: Path) -> None:
     assert state.t[0] == pytest.approx(20.0) and state.t[-1] == pytest.approx(20.0 + 0.001 * 499)
     assert state.values["theta"][10] == pytest.approx(0.02)
     assert bag_plot.phase_names(view, bag_plot.COMMAND_TOPIC) == {
-        0: "IDLE", 1: "IMPACT", 2: "SWING", 3: "CATCH", 4: "BRAKE", 5: "DONE", 6: "ABORTED"}
+        0: "IDLE", 1: "IMPACT", 2: "SWING", 3: "CATCH", 4: "BRAKE", 5: "DONE", 6: "ABORTED",
+        7: "PROBE"}
     spans = bag_plot.phase_spans(command.t, command.values["phase"])
     assert [phase for _, _, phase in spans] == [phase for phase, _ in EPISODE]
     assert spans[1][0] == pytest.approx(20.05) and spans[1][1] == pytest.approx(20.07)

@@ -359,3 +359,79 @@ def test_the_probe_stepper_and_run_probe_give_the_same_estimates() -> None:
     found = ident.identify(sim.arm, data, CFG, NOMINAL)
     assert found == ident.identify(headless.arm, reference, CFG, NOMINAL)
     assert abs(found.mass.relative_error(OFF.mass)) < BOUNDS["mass"]
+
+
+# ------------------------------------------- the probe as Algorithm 1's PROBE phase
+
+
+def _regrasp(true: BarParams, identify: bool, observer=None):
+    """The paper's first case planned with bar.yaml (as the supervisor does), run in one
+    episode on the simulator with ``true``: PROBE first when ``identify``."""
+    from swingup_controller.algorithm import RegraspGoal
+    from swingup_controller.config import ControllerConfig
+    from swingup_controller.estimator import make_controller
+    from swingup_controller.rollout import run
+    from swingup_sim.simulator import SimConfig
+    from swingup_studies.headless import plan_regrasp
+
+    cfg, sim_cfg = ControllerConfig(), SimConfig()
+    plan = plan_regrasp(THETA0, math.radians(-110.0), PITCH, NOMINAL, cfg, sim_cfg)
+    sim = Simulator(true, sim_cfg)
+    sim.reset(plan.theta_initial, plan.pitch, plan.theta_goal, plan.pivot_x)
+    controller = make_controller(NOMINAL, cfg)
+    goal = RegraspGoal(sim.state.episode, plan.theta_goal, plan.pitch, identify=identify,
+                       **plan.goal_fields())
+    result = run(controller, sim, goal, 10.0, observer=observer)
+    return result, controller, sim, plan
+
+
+def test_the_probe_phase_identifies_the_bar_and_the_regrasp_succeeds_from_there() -> None:
+    """Algorithm 1 with PROBE (the graph's flow, one episode): the 20 % bar is identified
+    as run_probe + identify find it from the same start (one code path), the regrasp then
+    starts from where the probe left the bar, with the identified bar, and succeeds; the
+    probe's commands are PROBE, its travel within its budget and the arm's window."""
+    from swingup_controller.algorithm import Phase
+
+    phases: list[Phase] = []
+    result, controller, sim, plan = _regrasp(OFF, True, lambda _s, c: phases.append(c.phase))
+    assert result.phase == Phase.DONE, result.text
+    assert abs(math.degrees(sim.state.theta) + 110.0) < 0.5 and sim.stats.linear_slip_events == 0
+    rec = controller.record
+    found = rec.identified
+    for name, bound in BOUNDS.items():
+        est = getattr(found, name)
+        assert abs(est.relative_error(getattr(OFF, TRUE_FIELD[name]))) < bound, (name, est)
+        assert 0.0 < est.sigma < bound * est.value
+    reference = Simulator(OFF)
+    reference.reset(plan.theta_initial, plan.pitch, plan.theta_goal, plan.pivot_x)
+    data = ident.run_probe(reference, CFG, NOMINAL)
+    assert found == ident.identify(reference.arm, data, CFG, NOMINAL)
+    assert rec.theta_after_probe == data.final_theta < THETA0
+    probing = phases.index(Phase.IMPACT)
+    assert set(phases[:probing]) == {Phase.PROBE} and probing == len(data.t)
+    _, travel = ident.budget(CFG, NOMINAL, DT, THETA0 + PITCH)
+    assert found.probe_travel_m <= travel
+    assert controller.bar_file == found.bar_params(NOMINAL)
+    assert math.isfinite(rec.catch_time) and rec.catch_time < 3.0
+
+
+def test_without_identify_the_probe_code_never_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """identify false (the goal's default; controller.identify false on the node): the
+    regrasp plans with bar.yaml exactly as before the probe existed: nothing of the
+    probe is built (ProbeRun and identify would raise), and the commands are those of a
+    controller that never saw a probe config."""
+    commands: list[tuple[float, float, int]] = []
+    _regrasp(NOMINAL, False, lambda _s, c: commands.append(
+        (c.pivot_acceleration, c.normal_force, int(c.phase))))
+
+    def refuse(*_a, **_k):
+        raise AssertionError("the probe ran without identify")
+
+    monkeypatch.setattr(ident, "ProbeRun", refuse)
+    monkeypatch.setattr(ident, "identify", refuse)
+    again: list[tuple[float, float, int]] = []
+    result, controller, _, _ = _regrasp(NOMINAL, False, lambda _s, c: again.append(
+        (c.pivot_acceleration, c.normal_force, int(c.phase))))
+    assert again == commands and result.phase.name == "DONE"
+    assert controller.record.identified is None and controller.bar_file is NOMINAL
+    assert 7 not in {p for *_, p in commands}  # no PROBE command

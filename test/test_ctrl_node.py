@@ -34,8 +34,11 @@ from swingup_core.bar import BarParams  # noqa: E402
 pytestmark = pytest.mark.ros
 ROOT = Path(__file__).resolve().parents[1]
 EXE = ROOT / "install" / "swingup_controller" / "lib" / "swingup_controller" / "controller"
+#: identify off: the peer here is Algorithm 1's side of the lockstep (no /joint_states, so
+#: no probe); the probe over the graph is test_graph_identify's.
 PARAMS = ["--params-file", str(ROOT / "config" / "bar.yaml"),
-          "--params-file", str(ROOT / "config" / "controller.yaml")]
+          "--params-file", str(ROOT / "config" / "controller.yaml"),
+          "-p", "controller.identify:=false"]
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: A late joiner asks for a history of 10: the writer's depth 1 must leave it one message.
 LATE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,

@@ -27,7 +27,9 @@ PERIOD = 0.008  # s: 125 Hz
 
 def test_the_paper_case_at_125_hz_on_the_graph(client_node, tmp_path) -> None:
     graph = start_graph(tmp_path / "logs", record=True, bag_dir=tmp_path / "bags",
-                        control_dt=PERIOD, sim_params=("record_in_process:=true",))
+                        control_dt=PERIOD, sim_params=("record_in_process:=true",),
+                        # compared with the headless regrasp planned with bar.yaml below
+                        ctrl_params=("controller.identify:=false",))
     try:
         result = regrasp(client_node, 80.0, -110.0, 130.0)
     finally:

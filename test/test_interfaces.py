@@ -14,7 +14,13 @@ from rclpy.node import Node
 
 from swingup_interfaces.action import ExecuteRegrasp
 from swingup_interfaces.action import Regrasp as RegraspAction
-from swingup_interfaces.msg import ControllerPhase, GripperCommand, ObjectState, SimStatus
+from swingup_interfaces.msg import (
+    ControllerPhase,
+    GripperCommand,
+    IdentifiedBar,
+    ObjectState,
+    SimStatus,
+)
 from swingup_interfaces.srv import Regrasp, ResetSim
 
 PEER = [sys.executable, str(ROOT / "test" / "peers" / "interface_peer.py")]
@@ -44,8 +50,18 @@ def test_generated_types_have_the_contract_fields() -> None:
     assert {ObjectState.STICK, ObjectState.SLIP, ObjectState.CLAMPED} == {0, 1, 2}
     phases = [GripperCommand.IDLE, GripperCommand.IMPACT, GripperCommand.SWING,
               GripperCommand.CATCH, GripperCommand.BRAKE, GripperCommand.DONE,
-              GripperCommand.ABORTED]
-    assert phases == list(range(7))
+              GripperCommand.ABORTED, GripperCommand.PROBE]
+    assert phases == list(range(8))
+    # The controller's phases are these constants (algorithm.Phase), PROBE included.
+    from swingup_controller.algorithm import Phase
+    assert [int(p) for p in Phase] == list(range(8))
+    bar = IdentifiedBar()
+    for field in ("valid", "mass", "mass_sigma", "inertia", "inertia_sigma", "com_offset",
+                  "com_offset_sigma", "nu", "nu_sigma", "probe_time_s", "probe_travel_m",
+                  "theta_after_probe"):
+        assert hasattr(bar, field), field
+    for interface in (Regrasp.Response(), ExecuteRegrasp.Result(), RegraspAction.Result()):
+        assert isinstance(interface.identified, IdentifiedBar)
     request = Regrasp.Request(pitch=math.nan)
     assert math.isnan(request.pitch)
     for field in ("success", "message", "theta_final", "theta_dot_final", "catch_time",

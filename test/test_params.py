@@ -201,11 +201,12 @@ def test_friction_off_is_one_profile_for_simulator_and_controller() -> None:
     sim, ctrl, sup = (command(n, profiles=off) for n in ("simulator", "controller",
                                                           "supervisor"))
     assert sim[-2:] == ["-p", "sim.friction_enabled:=false"]
-    assert ctrl[-2:] == ["-p", "controller.law:=paper"]
+    assert ctrl[-4:] == ["-p", "controller.law:=paper", "-p", "controller.identify:=false"]
     assert "-p" not in sup
     # -p given by the caller comes after the profile, so it wins
-    assert command("controller", params=["controller.law:=compensated"], profiles=off)[-4:] == [
-        "-p", "controller.law:=paper", "-p", "controller.law:=compensated"]
+    assert command("controller", params=["controller.law:=compensated"], profiles=off)[-6:] == [
+        "-p", "controller.law:=paper", "-p", "controller.identify:=false",
+        "-p", "controller.law:=compensated"]
     with pytest.raises(ValueError, match="unknown profile"):
         table.overrides("simulator", ["frictionless"])
 
@@ -277,7 +278,8 @@ def test_the_launch_file_builds_the_table_with_stub_launch(
     by_name = {n.kwargs["name"]: n.kwargs["parameters"] for n in started}
     if friction == "false":
         assert by_name["simulator"][-1] == {"sim.friction_enabled": False}
-        assert by_name["controller"][-1] == {"controller.law": "paper"}
+        assert by_name["controller"][-1] == {"controller.law": "paper",
+                                             "controller.identify": False}
     if ideal_arm == "true":
         assert by_name["simulator"][-1] == {"sim.limits": "none"}
     if control_dt:  # one period on both sides, each under its own name

@@ -16,6 +16,7 @@
   <depend>swingup_core</depend>
   <depend>swingup_sim</depend>
   <depend>std_msgs</depend>
+  <depend>sensor_msgs</depend>
   <depend>std_srvs</depend>
   <depend>python3-numpy</depend>
   <depend>python3-yaml</depend>

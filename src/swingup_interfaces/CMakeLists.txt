@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RegraspOutcome.msg"
   "msg/ControllerPhase.msg"
   "msg/SimStatus.msg"
+  "msg/IdentifiedBar.msg"
   "srv/Regrasp.srv"
   "srv/ResetSim.srv"
   "action/Regrasp.action"

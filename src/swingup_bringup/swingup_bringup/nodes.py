@@ -44,7 +44,8 @@ class NodeSpec:
 NODES: dict[str, NodeSpec] = {
     "simulator": NodeSpec("swingup_sim", "simulator",
                           ("bar.yaml", "sim.yaml", "imperfections.yaml")),
-    "controller": NodeSpec("swingup_controller", "controller", ("bar.yaml", "controller.yaml")),
+    "controller": NodeSpec("swingup_controller", "controller",
+                           ("bar.yaml", "controller.yaml", "identification.yaml")),
     "bag_recorder": NodeSpec("mcap_recorder", "bag_recorder", ("recorder.yaml",)),
     "supervisor": NodeSpec("swingup_supervisor", "supervisor", ("supervisor.yaml",)),
 }
@@ -54,10 +55,11 @@ PROFILES: dict[str, dict[str, dict[str, Any]]] = {
     # The paper's eq. (15) assumption on both sides: the simulator drags nothing on a
     # slipping bar, and the controller runs the bare law (18), since the friction
     # compensation and the bleed need friction to act on (with the compensated law the
-    # README's first case aborts at the edge of the arm's reach).
+    # README's first case aborts at the edge of the arm's reach). No identification either:
+    # the probe fits nu > 0 (BarParams), and a bar without friction has none to find.
     "friction_off": {
         "simulator": {"sim.friction_enabled": False},
-        "controller": {"controller.law": "paper"},
+        "controller": {"controller.law": "paper", "controller.identify": False},
     },
     # The paper's ideal arm (Section III-A) on both sides: the simulator enforces none of
     # the UR5's URDF limits (no torque saturation, no protective stop) and the controller

@@ -1,6 +1,7 @@
 """Algorithm 1 (swing-up regrasp) as an explicit state machine, without ROS.
 
-    IDLE --arm--> IMPACT --Delta t--> SWING --eq. (22)--> CATCH --stuck--> BRAKE --rest--> DONE
+    IDLE --arm--> [PROBE --identified-->] IMPACT --Delta t--> SWING --eq. (22)--> CATCH
+      --stuck--> BRAKE --rest--> DONE
       any active phase --timeout / cancel / linear slip / lost state--> ABORTED
       CATCH, BRAKE --|theta - theta_d| > escape_tolerance (the clamp lost the bar)--> ABORTED
 
@@ -42,6 +43,18 @@ every state feeds the energy balance of ``friction_estimate``; at each turning p
 measured nu departs from the bar file's by more than ``friction_learning_band``, the swing
 plans with the measured one (compensation, bleed, the limiter's friction, eq. 11). Within the
 band ``bar`` is the file's object itself, so the commands are exactly the file's.
+
+The bar identified before the regrasp (``RegraspGoal.identify``, issue 13, beyond the paper,
+whose m, I, l are "fully known"): PROBE runs ``identification.ProbeRun`` from the episode's
+first state, one command a step, fed the state with the arm's sample of the same step
+(:meth:`RegraspController.observe_arm`: joint efforts, the pivot, the jaws' force). When it
+ends, ``identification.identify`` gives the bar; from then on it is the bar file
+(``bar_file``: eqs. 3, 11, 18, the limiter, the friction learning), and the regrasp starts
+at that state: from the angle the probe left the bar at, and from where the pivot is (the
+limiter is built again there, within the goal's travel window). Its time (sim) counts from
+there: the probe has its own bound (``swing_timeout_s``). The probe's travel is checked
+against the window before it starts. Without ``identify`` nothing of this runs: the
+commands are exactly the bar file's.
 """
 
 from __future__ import annotations
@@ -53,7 +66,7 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Any
 
-from swingup_controller import energy_law, grip
+from swingup_controller import energy_law, grip, identification
 from swingup_controller.config import ControllerConfig
 from swingup_controller.friction_estimate import FrictionEstimate
 from swingup_controller.goal import distance_ahead, in_ellipse
@@ -67,6 +80,7 @@ from swingup_controller.grip_ahead import (
 from swingup_controller.impact import impact_acceleration, impact_periods, impulse_scale
 from swingup_controller.limits import ArmLimiter, envelope
 from swingup_controller.outcome import Reason
+from swingup_core import arm as arm_model
 from swingup_core.bar import (
     BarParams,
     angular_acceleration,
@@ -109,9 +123,10 @@ class Phase(IntEnum):
     BRAKE = 4
     DONE = 5
     ABORTED = 6
+    PROBE = 7  # the bar identified before the impact (issue 13; beyond Algorithm 1)
 
 
-ACTIVE = (Phase.IMPACT, Phase.SWING, Phase.CATCH, Phase.BRAKE)
+ACTIVE = (Phase.PROBE, Phase.IMPACT, Phase.SWING, Phase.CATCH, Phase.BRAKE)
 
 
 @dataclass(frozen=True)
@@ -132,6 +147,8 @@ class RegraspGoal:
     gripper_length: float = math.nan
     travel_min: float = math.nan
     travel_max: float = math.nan
+    # Identify the bar first (PROBE, module doc); needs gripper_length (the arm's model).
+    identify: bool = False
 
     @property
     def has_arm(self) -> bool:
@@ -175,6 +192,10 @@ class Record:
     nu_ratio_measured: float = math.nan
     nu_learned: bool = False
     peak_swing_force: float = 0.0  # N per jaw, largest force commanded in IMPACT and SWING
+    # identify: what the probe found (identification.Identified; None: no probe) and the
+    # measured theta it left the bar at (rad), the regrasp's start
+    identified: identification.Identified | None = None
+    theta_after_probe: float = math.nan
 
 
 def _default(value: float | None, fallback: float) -> float:
@@ -187,10 +208,22 @@ def _default(value: float | None, fallback: float) -> float:
 class RegraspController:
     """Algorithm 1 for one bar: arm a goal, then call :meth:`update` once per state."""
 
-    def __init__(self, bar: BarParams, cfg: ControllerConfig) -> None:
-        self.bar_file = bar  # the bar as configured; ``bar`` is what the swing plans with
+    def __init__(self, bar: BarParams, cfg: ControllerConfig,
+                 probe: identification.ProbeConfig | None = None) -> None:
+        self.bar_configured = bar  # the bar file; ``bar_file`` the identified bar once probed
+        self.bar_file = bar  # the bar the regrasp plans with; ``bar``: with the learnt nu
         self.bar = bar
         self.cfg = cfg
+        #: The probe's settings (identification.yaml) for goals with ``identify``.
+        self.probe_cfg = probe if probe is not None else identification.ProbeConfig()
+        self._probe: identification.ProbeRun | None = None
+        self._arm_sample: identification.ArmSample | None = None
+        # the probe's fit: (Identified, its BarParams) or (None, why it failed); None: not run
+        self._found: tuple[Any, Any] | None = None
+        #: The probe's fit runs elsewhere (the node's worker thread, :meth:`identify_probe`):
+        #: until it is in, each state is answered clamped at rest (PROBE), so the simulator's
+        #: watchdog sees commands; False (headless): it runs at once, in the step.
+        self.defer_fit = False
         self.phase = Phase.IDLE
         self.record = Record()
         self._goal: RegraspGoal | None = None
@@ -262,6 +295,9 @@ class RegraspController:
         values = (goal.theta_goal, goal.pitch)
         if not all(math.isfinite(v) for v in values):
             return False, "theta_goal and pitch must be finite"
+        if goal.identify and not (math.isfinite(goal.gripper_length)
+                                  and goal.gripper_length > 0.0):
+            return False, "identify needs the gripper's length (the arm's model)"
         gain = _default(goal.gain, self.cfg.gain)
         impact = _default(goal.impact, self.cfg.impact)
         tolerance = _default(goal.tolerance, self.cfg.tolerance)
@@ -277,11 +313,14 @@ class RegraspController:
         self._goal = goal
         self.limiter = limiter
         self._gain, self._impact, self._tolerance, self._timeout = gain, impact, tolerance, timeout
+        self.bar_file = self.bar_configured  # a last regrasp's identified bar is not this one's
         self._reset_episode_state()
-        self.record = Record(phase=Phase.IMPACT)
-        self.phase = Phase.IMPACT
+        self.phase = Phase.PROBE if goal.identify else Phase.IMPACT
+        self._probe, self._found = None, None
+        self.record = Record(phase=self.phase)
         self._last_key = None  # the state we answered IDLE to gets a fresh answer now
-        limits = ("within the arm's limits" if limiter is not None else
+        limits = ("identifying the bar first, " if goal.identify else "") + (
+                  "within the arm's limits" if limiter is not None else
                   "ideal arm (no arm line in the goal)" if self.cfg.arm_limits == "urdf"
                   else "ideal arm")
         return True, (f"armed for episode {goal.episode}: theta_goal {goal.theta_goal:.4f} rad, "
@@ -342,6 +381,8 @@ class RegraspController:
             lim.observe(state.pivot_velocity)  # the pivot's x, from its velocity
         if self.phase in (Phase.IMPACT, Phase.SWING) and self._started:
             self._learn_friction(state)
+        if self.phase == Phase.PROBE:
+            return self._probe_step(state)
         if self.phase == Phase.IMPACT:
             return self._impact_step(state)
         if self.phase == Phase.SWING:
@@ -442,6 +483,9 @@ class RegraspController:
             self._abort(Reason.OTHER,
                         f"pitch mismatch: plant at {state.psi:.4f} rad, goal {goal.pitch:.4f}")
             return
+        if self.phase == Phase.PROBE:
+            self._begin_probe(state)
+            return
         phi_d = wrap(goal.theta_goal + state.psi)
         # Held for whole periods with its impulse kept (impact.impulse_scale): any rate.
         cfg = self.cfg
@@ -471,6 +515,115 @@ class RegraspController:
     def _phi_goal(self, state: PlantState) -> float:
         assert self._goal is not None
         return wrap(self._goal.theta_goal + state.psi)
+
+    @property
+    def wants_arm_sample(self) -> bool:
+        """The next state needs its :class:`~identification.ArmSample` first (PROBE)."""
+        return self.phase == Phase.PROBE
+
+    def observe_arm(self, sample: identification.ArmSample) -> None:
+        """The arm's sample of the coming state's step (PROBE reads it with the state)."""
+        self._arm_sample = sample
+
+    def _begin_probe(self, state: PlantState) -> None:
+        """The probe from this state: its direction the side of the travel window with more
+        room, refused (TRAVEL) if its budgeted travel does not fit (``identification.budget``;
+        a kick may go either way)."""
+        goal, cfg, dt = self._goal, self.probe_cfg, self.cfg.control_period_s
+        direction = 1.0
+        if goal.has_arm:
+            ahead, behind = goal.travel_max - goal.pivot_x, goal.pivot_x - goal.travel_min
+            direction = 1.0 if ahead >= behind else -1.0
+            _, travel = identification.budget(cfg, self.bar_file, dt, state.phi)
+            kick = travel - cfg.travel
+            if travel > max(ahead, behind) or kick > min(ahead, behind):
+                self._abort(Reason.TRAVEL, f"the probe needs {travel:.3f} m of travel, the "
+                            f"window has {ahead:.3f} m ahead and {behind:.3f} m behind")
+                return
+        self._probe = identification.ProbeRun(cfg, self.bar_file, dt, direction)
+
+    def _probe_step(self, state: PlantState) -> Command:
+        """One step of the probe: its command, or at its end the identified bar and the
+        regrasp's impact from this state (module doc)."""
+        if not self._started or self._probe is None:
+            return self._hold(state, self.phase)
+        if self._probe.done:
+            return self._end_probe(state)
+        arm = self._arm_sample
+        if arm is None or arm.t != state.t:
+            self._abort(Reason.LOST_STATE, f"lost state: no arm sample with the state at "
+                        f"t = {state.t:.4f} s (the probe needs the joint efforts)")
+            return self._hold(state, Phase.ABORTED)
+        try:
+            command = self._probe.step(identification.ProbeSample.of(state, arm))
+        except RuntimeError as exc:  # the swing did not finish
+            self._abort(Reason.OTHER, f"probe: {exc}")
+            return self._hold(state, Phase.ABORTED)
+        if command is None:  # one more step, clamped at rest: the fit (identify_probe) runs
+            command = (0.0, self.probe_cfg.clamp_force)  # before the next state is answered
+        a, force = command
+        self._commit(force)
+        self.record.steps += 1
+        return Command(a, force, Phase.PROBE)
+
+    @property
+    def identifying(self) -> bool:
+        """The probe has ended and its fit (:meth:`identify_probe`) has not run yet: it runs
+        in the next step, or with ``defer_fit`` on the caller's worker thread (the node's:
+        the fit takes seconds, which must not block its executor)."""
+        return (self.phase == Phase.PROBE and self._probe is not None and self._probe.done
+                and self._found is None)
+
+    def identify_probe(self) -> None:
+        """The fit of the probe's log (``identification.identify``): the identified bar, or
+        why not (ValueError: too little data, a bar that is no bar). Pure computation on
+        the log; idempotent."""
+        if self._found is not None or self._probe is None:
+            return
+        goal, nominal = self._goal, self.bar_file
+        try:
+            found = identification.identify(
+                arm_model.build_arm(nominal, goal.gripper_length), self._probe.data,
+                self.probe_cfg, nominal)
+            self._found = (found, found.bar_params(nominal))
+        except ValueError as exc:
+            self._found = (None, f"probe: {exc}")
+
+    def _end_probe(self, state: PlantState) -> Command:
+        """The regrasp from here with the identified bar as the bar file (module doc)."""
+        if self.defer_fit and self._found is None:  # the fit is running: clamped at rest
+            a = grip.brake_acceleration(state.pivot_velocity, self.cfg.brake_decel,
+                                        self.cfg.control_period_s)
+            self._commit(self.probe_cfg.clamp_force)
+            return Command(a, self.probe_cfg.clamp_force, Phase.PROBE)
+        self.identify_probe()
+        found, bar = self._found
+        arm = self._arm_sample
+        if found is None:
+            self._abort(Reason.OTHER, bar)
+            return self._hold(state, Phase.ABORTED)
+        if arm is None or arm.t != state.t:
+            self._abort(Reason.LOST_STATE, f"lost state: no arm sample with the state at "
+                        f"t = {state.t:.4f} s (the pivot's position after the probe)")
+            return self._hold(state, Phase.ABORTED)
+        data = self._probe.data
+        self.bar_file = bar
+        try:  # the arm's limits from where the probe left the pivot, with the identified bar
+            limiter = self._make_limiter(dataclasses.replace(self._goal,
+                                                             pivot_x=arm.pivot_position))
+        except ValueError as exc:
+            self._abort(Reason.TRAVEL, f"after the probe: {exc}")
+            return self._hold(state, Phase.ABORTED)
+        steps = self.record.steps
+        self._reset_episode_state()
+        self.limiter = limiter
+        self.phase = Phase.IMPACT
+        self.record = Record(phase=Phase.IMPACT, steps=steps, identified=found,
+                             theta_after_probe=data.final_theta)
+        self._start(state)
+        if self.phase == Phase.ABORTED:
+            return self._hold(state, Phase.ABORTED)
+        return self._impact_step(state)
 
     def _impact_step(self, state: PlantState) -> Command:
         """Line 5: a(0) = delta g for Delta t, with the eq. (11) grip so the bar is released.

@@ -67,6 +67,10 @@ class ControllerConfig:
     friction_learning_band: float = doc(
         "compensated law: |nu measured / nu of the bar file - 1| beyond which the measured "
         "nu is used, 1")
+    identify: bool = doc(
+        "identify the bar on the robot before each regrasp (issue 13: the probe of "
+        "identification, config/identification.yaml) and plan with what it finds; false: "
+        "plan with the bar file, as the paper (which knows m, I, l), bool")
     slip_model: str = doc("linear-slip model of eq. (10)-(11), as the simulator's: "
                           "'physical' (m (a_COM - g)) or 'paper' (m a_COM)")
     grip_margin: float = doc("factor on the eq. (11) grip force during the swing, 1")

@@ -12,10 +12,21 @@
   the next command is ABORTED's hold). A refused goal (busy, a bad field) is accepted and
   ends at once with outcome REFUSED and the reason, so the client always gets a code;
 - publishes ``/swingup/controller/phase`` (ControllerPhase, reliable, transient local,
-  depth 1) on each phase change: a late subscriber gets the current phase only.
+  depth 1) on each phase change: a late subscriber gets the current phase only;
+- with ``controller.identify`` (issue 13, default true) each regrasp starts with the probe
+  (PROBE, ``identification.ProbeRun``): it also subscribes ``/joint_states`` (the arm's
+  efforts carry the bar's load) and answers a state only once the joint sample of the same
+  stamp is in (the simulator publishes it right after the state). The probe's fit takes
+  seconds: it runs on a worker thread (``defer_fit``) while the states are answered
+  clamped at rest (the simulator's watchdog wants commands: waiting without any, 0.5 s
+  was a safe stop), and the executor keeps answering parameters, pings and the action.
+  The regrasp then starts later in sim time than headless, by the fit's wall time in
+  steps. The identified bar, with its 1-sigma, is in the action result (``identified``,
+  msg/IdentifiedBar).
 
-Parameters: ``swingup_controller.config.ControllerConfig`` (config/controller.yaml) and
-the bar, ``bar.*`` (config/bar.yaml), declared with their descriptions. A bad value ends
+Parameters: ``swingup_controller.config.ControllerConfig`` (config/controller.yaml), the
+probe's ``identification.*`` (config/identification.yaml) and the bar, ``bar.*``
+(config/bar.yaml), declared with their descriptions. A bad value ends
 the node with a one-line error and a non-zero exit. Parameters changed at run time are
 validated, and take effect at the next goal. The 1 kHz topics: reliable, depth 10. The
 state callback is the 1 kHz loop: no logging in it except on a phase change; the node spins
@@ -30,6 +41,7 @@ from __future__ import annotations
 import functools
 import math
 import sys
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,20 +49,29 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
 
 from swingup_controller.algorithm import Phase, Record, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import make_controller
+from swingup_controller.identification import ArmSample, Identified, ProbeConfig
 from swingup_controller.outcome import Reason, Verdict
 from swingup_core import ros_params
 from swingup_core.bar import BarParams
 from swingup_core.params import ConfigError
 from swingup_core.ros_params import declare, guard, read
 from swingup_interfaces.action import ExecuteRegrasp
-from swingup_interfaces.msg import ControllerPhase, GripperCommand, ObjectState, RegraspOutcome
+from swingup_interfaces.msg import (
+    ControllerPhase,
+    GripperCommand,
+    IdentifiedBar,
+    ObjectState,
+    RegraspOutcome,
+)
 
 EXECUTE_ACTION = "/swingup/controller/execute"
 PHASE_TOPIC = "/swingup/controller/phase"
+JOINT_TOPIC = "/joint_states"
 QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                  depth=10)
 #: The phase topic: a late subscriber gets the current phase, not a history (issue 15.9).
@@ -147,6 +168,27 @@ if PlantState is None:
     _plant_state = _State
 
 
+def _arm_sample(state: ObjectState, joints: JointState) -> ArmSample:
+    """What the probe reads besides Algorithm 1's state: the joints (the arm's first, as the
+    simulator publishes them), the pivot and the jaws' actual force, at the state's time."""
+    stamp = state.header.stamp
+    return ArmSample(stamp.sec + 1e-9 * stamp.nanosec, tuple(joints.position),
+                     tuple(joints.velocity), tuple(joints.effort), state.pivot_position,
+                     state.pivot_acceleration, state.normal_force)
+
+
+def identified_msg(found: Identified | None, theta_after: float = math.nan) -> IdentifiedBar:
+    """msg/IdentifiedBar of the probe's result (``valid`` false and NaNs without one)."""
+    if found is None:
+        nan = math.nan
+        return IdentifiedBar(valid=False, mass=nan, mass_sigma=nan, inertia=nan,
+                             inertia_sigma=nan, com_offset=nan, com_offset_sigma=nan, nu=nan,
+                             nu_sigma=nan, probe_time_s=nan, probe_travel_m=nan,
+                             theta_after_probe=nan)
+    return IdentifiedBar(valid=True, **found.as_dict(), probe_time_s=found.probe_time_s,
+                         probe_travel_m=found.probe_travel_m, theta_after_probe=theta_after)
+
+
 @dataclass
 class _Run:
     """The regrasp under way: its goal, the goal handles following it, its end."""
@@ -162,9 +204,16 @@ class ControllerNode(Node):
         super().__init__("controller")
         self.bar = declare(self, BarParams, "bar.")
         self.cfg = declare(self, ControllerConfig, "controller.")
+        self.probe_cfg = declare(self, ProbeConfig, "identification.")
         self._refuse_unknown()
-        guard(self, {"bar.": BarParams, "controller.": ControllerConfig})
-        self.controller = make_controller(self.bar, self.cfg)  # the EKF if estimator: ekf
+        guard(self, {"bar.": BarParams, "controller.": ControllerConfig,
+                     "identification.": ProbeConfig})
+        # the EKF if estimator: ekf
+        self.controller = make_controller(self.bar, self.cfg, self.probe_cfg)
+        self.controller.defer_fit = True  # the fit on a worker thread (_start_fit)
+        self._joints: JointState | None = None  # the latest joint sample (PROBE pairs it)
+        self._pending: ObjectState | None = None  # a state waiting for its joints or the fit
+        self._fit: threading.Thread | None = None
         self._phase = self.controller.phase
         self._last_msg: ObjectState | None = None
         self._run: _Run | None = None
@@ -178,6 +227,7 @@ class ControllerNode(Node):
         self._pub_phase = self.create_publisher(ControllerPhase, PHASE_TOPIC, LATCHED,
                                                 event_callbacks=quiet)
         self.create_subscription(ObjectState, "/swingup/object_state", self._on_state, QOS)
+        self.create_subscription(JointState, JOINT_TOPIC, self._on_joints, QOS)
         self._server = ActionServer(
             self, ExecuteRegrasp, EXECUTE_ACTION, execute_callback=_unexpected,
             goal_callback=lambda _goal: GoalResponse.ACCEPT,
@@ -201,7 +251,13 @@ class ControllerNode(Node):
 
     def _on_state(self, msg: ObjectState) -> None:
         self._last_msg = msg
+        if self.controller.wants_arm_sample and not self._probe_ready(msg):
+            self._pending = msg  # answered by _on_joints or _on_fit_poll
+            return
+        self._pending = None
         cmd = self.controller.update(_plant_state(msg))
+        if self.controller.identifying and self._fit is None:
+            self._start_fit()
         out = self._out  # reused: publish serialises it before returning
         out.header = msg.header
         out.step = msg.step
@@ -212,6 +268,27 @@ class ControllerNode(Node):
         if cmd.phase != self._phase:  # the event (and the result) before the command
             self._on_phase_change(msg)
         self._pub.publish(out)
+
+    def _probe_ready(self, msg: ObjectState) -> bool:
+        """PROBE: the joint sample of this state's stamp is in (handed to the controller)."""
+        joints = self._joints
+        if joints is None or joints.header.stamp != msg.header.stamp:
+            return False
+        self.controller.observe_arm(_arm_sample(msg, joints))
+        return True
+
+    def _start_fit(self) -> None:
+        """The probe's fit on a worker thread (the controller answers clamped meanwhile)."""
+        self.get_logger().info("probe ended: identifying the bar")
+        self._fit = threading.Thread(target=self.controller.identify_probe, name="identify",
+                                     daemon=True)
+        self._fit.start()
+
+    def _on_joints(self, msg: JointState) -> None:
+        self._joints = msg
+        pending = self._pending
+        if pending is not None and pending.header.stamp == msg.header.stamp:
+            self._on_state(pending)
 
     def _on_phase_change(self, msg: ObjectState | None) -> None:
         self._phase = self.controller.phase
@@ -255,7 +332,8 @@ class ControllerNode(Node):
             peak_pivot_acceleration=rec.peak_pivot_acceleration,
             theta_final=last.theta if mine else math.nan,
             theta_dot_final=last.theta_dot if mine else math.nan,
-            linear_slip_count=last.linear_slip_count if mine else 0)
+            linear_slip_count=last.linear_slip_count if mine else 0,
+            identified=identified_msg(rec.identified, rec.theta_after_probe))
 
     def _log_phase(self, msg: ObjectState | None) -> None:
         rec = self.controller.record
@@ -281,7 +359,7 @@ class ControllerNode(Node):
             result = ExecuteRegrasp.Result(
                 outcome=outcome_msg(refusal(message)), final_phase=int(Phase.ABORTED),
                 catch_time=math.nan, energy_error_final=math.nan, theta_final=math.nan,
-                theta_dot_final=math.nan)
+                theta_dot_final=math.nan, identified=identified_msg(None))
             handle.execute(functools.partial(_finish, result))
 
     def _arm(self, handle: Any) -> tuple[bool, str]:
@@ -290,13 +368,16 @@ class ControllerNode(Node):
             # Parameters changed since the last regrasp take effect now.
             self.bar = read(self, BarParams, "bar.")
             self.cfg = read(self, ControllerConfig, "controller.")
-            self.controller = make_controller(self.bar, self.cfg)
+            self.probe_cfg = read(self, ProbeConfig, "identification.")
+            self.controller = make_controller(self.bar, self.cfg, self.probe_cfg)
+            self.controller.defer_fit = True  # the fit on a worker thread (_start_fit)
+            self._fit = None
         goal = RegraspGoal(
             episode=request.episode, theta_goal=request.theta_goal, pitch=request.pitch,
             gain=request.gain, impact=request.impact, tolerance=request.tolerance,
             timeout=request.timeout, pivot_x=request.pivot_x, pivot_z=request.pivot_height,
             gripper_length=request.gripper_length, travel_min=request.travel_min,
-            travel_max=request.travel_max)
+            travel_max=request.travel_max, identify=self.cfg.identify)
         ok, message = self.controller.arm(goal)
         self.get_logger().info(f"goal: {message}")
         if not ok:

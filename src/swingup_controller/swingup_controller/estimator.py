@@ -59,6 +59,7 @@ import numpy as np
 
 from swingup_controller.algorithm import Command, RegraspController
 from swingup_controller.config import ControllerConfig
+from swingup_controller.identification import ProbeConfig
 from swingup_core.bar import BarParams, wrap
 from swingup_core.friction import joint_friction, stop_reversal
 from swingup_core.plant import PlantState
@@ -208,8 +209,9 @@ class EstimatingController(RegraspController):
     Algorithm 1's.
     """
 
-    def __init__(self, bar: BarParams, cfg: ControllerConfig) -> None:
-        super().__init__(bar, cfg)
+    def __init__(self, bar: BarParams, cfg: ControllerConfig,
+                 probe: ProbeConfig | None = None) -> None:
+        super().__init__(bar, cfg, probe)
         self.filter = PendulumEKF(bar, cfg)
 
     def update(self, state: PlantState) -> Command:
@@ -218,8 +220,10 @@ class EstimatingController(RegraspController):
         return cmd
 
 
-def make_controller(bar: BarParams, cfg: ControllerConfig) -> RegraspController:
-    """The controller ``cfg.estimator`` asks for: bare ('none') or behind the EKF ('ekf')."""
+def make_controller(bar: BarParams, cfg: ControllerConfig,
+                    probe: ProbeConfig | None = None) -> RegraspController:
+    """The controller ``cfg.estimator`` asks for: bare ('none') or behind the EKF ('ekf');
+    ``probe``: its identification settings (default the shipped identification.yaml)."""
     if cfg.estimator == "ekf":
-        return EstimatingController(bar, cfg)
-    return RegraspController(bar, cfg)
+        return EstimatingController(bar, cfg, probe)
+    return RegraspController(bar, cfg, probe)

@@ -26,6 +26,7 @@ from typing import Any, Protocol
 
 from swingup_controller.algorithm import Command, Phase, RegraspController, RegraspGoal
 from swingup_controller.grip_ahead import delay_periods
+from swingup_controller.identification import ArmSample
 from swingup_controller.outcome import Reason
 from swingup_core.bar import BarParams, drive_torque, energy, wrap
 from swingup_core.friction import Contact, joint_friction, stop_reversal
@@ -176,6 +177,8 @@ def run(controller: RegraspController, plant: Plant, goal: RegraspGoal | None,
     limit = round(max_time / controller.cfg.control_period_s)
     while n < limit:
         state = plant.state
+        if controller.wants_arm_sample:  # PROBE: the arm's efforts with the state
+            controller.observe_arm(ArmSample.of(state))
         cmd = controller.update(state.plant_state())
         if observer is not None:
             observer(state, cmd)

@@ -7,6 +7,7 @@ uint8 CATCH=3    # goal ellipse reached (eq. 22): clamp, Algorithm 1 line 11
 uint8 BRAKE=4    # bring the arm to rest with the bar clamped, line 12
 uint8 DONE=5     # regrasp finished: bar clamped at the goal, arm at rest
 uint8 ABORTED=6  # regrasp given up (timeout, cancel, linear slip, lost state)
+uint8 PROBE=7    # identifying the bar before the impact (issue 13, controller.identify)
 
 std_msgs/Header header        # stamp: sim time of the state this answers
 uint64 step                   # the ObjectState.step this command answers

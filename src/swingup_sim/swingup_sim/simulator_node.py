@@ -113,9 +113,11 @@ FAULT_TOPIC = "/swingup/sim/fault"
 FRAME = "world"
 #: The 1 kHz topics the in-process recorder takes from this node, not over DDS.
 FED_TOPICS = (CLOCK_TOPIC, STATE_TOPIC, JOINT_TOPIC, COMMAND_TOPIC)
-#: Phases of a regrasp in motion (GripperCommand): the watchdog guards these.
+#: Phases of a regrasp in motion (GripperCommand): the watchdog guards these, and lockstep
+#: steps them from rest (PROBE: the bar identified before the impact starts at rest).
 ACTIVE_PHASES = frozenset(
-    (GripperCommand.IMPACT, GripperCommand.SWING, GripperCommand.CATCH, GripperCommand.BRAKE)
+    (GripperCommand.PROBE, GripperCommand.IMPACT, GripperCommand.SWING, GripperCommand.CATCH,
+     GripperCommand.BRAKE)
 )
 _RUNNING = SimStatus.RUNNING
 #: Most steps a wall-timer tick may take to catch up with real time.

@@ -29,9 +29,10 @@ STATE_TOPIC = "/swingup/object_state"
 COMMAND_TOPIC = "/swingup/command"
 #: GripperCommand phases, used if the bag's schema text has no constants to read them from.
 DEFAULT_PHASES = {0: "IDLE", 1: "IMPACT", 2: "SWING", 3: "CATCH", 4: "BRAKE", 5: "DONE",
-                  6: "ABORTED"}
+                  6: "ABORTED", 7: "PROBE"}
 PHASE_COLORS = {"IDLE": "#bbbbbb", "IMPACT": "#d62728", "SWING": "#1f77b4", "CATCH": "#2ca02c",
-                "BRAKE": "#ff7f0e", "DONE": "#9467bd", "ABORTED": "#000000"}
+                "BRAKE": "#ff7f0e", "DONE": "#9467bd", "ABORTED": "#000000",
+                "PROBE": "#8c564b"}
 STATE_FIELDS = ("theta", "phi", "theta_goal", "psi", "energy", "energy_goal",
                 "pivot_acceleration", "normal_force")
 COMMAND_FIELDS = ("pivot_acceleration", "normal_force", "phase")

@@ -104,7 +104,28 @@ def as_dict(response: Regrasp.Response) -> dict[str, Any]:
         "peak_joint_speed_ratio": finite(response.peak_joint_speed_ratio),
         "peak_joint_effort_ratio": finite(response.peak_joint_effort_ratio),
         "limiting_joint": response.limiting_joint or None,
+        # The bar the controller identified before the regrasp (None: it planned with
+        # bar.yaml): each value with its 1-sigma, SI units; the start angle in degrees.
+        "identified": identified_dict(response.identified),
     }
+
+
+#: msg/IdentifiedBar's numbers, as the ``identified`` block of the JSON.
+IDENTIFIED_KEYS = ("mass", "mass_sigma", "inertia", "inertia_sigma", "com_offset",
+                   "com_offset_sigma", "nu", "nu_sigma", "probe_time_s", "probe_travel_m")
+
+
+def identified_dict(msg: Any) -> dict[str, float | None] | None:
+    """msg/IdentifiedBar at the user edge (None when no probe ran)."""
+    if not msg.valid:
+        return None
+    out: dict[str, float | None] = {}
+    for key in IDENTIFIED_KEYS:
+        value = float(getattr(msg, key))
+        out[key] = value if math.isfinite(value) else None
+    after = math.degrees(msg.theta_after_probe)
+    out["theta_after_probe_deg"] = after if math.isfinite(after) else None
+    return out
 
 
 def describe(result: dict[str, Any]) -> str:
@@ -125,6 +146,15 @@ def describe(result: dict[str, Any]) -> str:
     show("E - E_d at catch [J]", "energy_error_final_J", ".5f")
     show("peak joint speed / limit", "peak_joint_speed_ratio", ".3f")
     show("peak joint effort / limit", "peak_joint_effort_ratio", ".3f")
+    found = result.get("identified")
+    if found:
+        lines.append(f"  {'identified bar':<26}m {found['mass']:.4f} +- {found['mass_sigma']:.1e} "
+                     f"kg, I {found['inertia']:.3e} +- {found['inertia_sigma']:.1e} kg m^2, "
+                     f"l {found['com_offset']:.4f} +- {found['com_offset_sigma']:.1e} m, "
+                     f"nu {found['nu']:.2e} +- {found['nu_sigma']:.1e} m")
+        lines.append(f"  {'probe':<26}{found['probe_time_s']:.3f} s, "
+                     f"{found['probe_travel_m']:.3f} m, left the bar at "
+                     f"{found['theta_after_probe_deg']:.2f} deg")
     if result.get("limiting_joint"):
         lines.append(f"  {'limiting joint':<26}{result['limiting_joint']}")
     if result.get("bag"):

@@ -53,6 +53,7 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from swingup_controller.config import ControllerConfig
+from swingup_controller.controller_node import identified_msg
 from swingup_controller.limits import ArmSpec
 from swingup_controller.outcome import Outcome, Reason, Verdict
 from swingup_controller.request import RegraspPlan, RequestError, plan
@@ -139,6 +140,8 @@ class Record:
     peak_joint_speed_ratio: float = math.nan
     peak_joint_effort_ratio: float = math.nan
     limiting_joint: str = ""
+    # The controller's identified bar (msg/IdentifiedBar; None: no probe ran)
+    identified: Any = None
 
     def fill(self, msg: Any) -> Any:
         """Set ``msg``'s (a Regrasp response or action result) fields from this record."""
@@ -147,6 +150,7 @@ class Record:
                      "linear_slip_count", "bag_path", "recorded", "peak_joint_speed_ratio",
                      "peak_joint_effort_ratio", "limiting_joint"):
             setattr(msg, name, getattr(self, name))
+        msg.identified = self.identified if self.identified is not None else identified_msg(None)
         msg.success = self.verdict.outcome == Outcome.SUCCESS
         msg.message = self.message or self.verdict.text
         msg.outcome = RegraspOutcome(outcome=int(self.verdict.outcome),
@@ -619,7 +623,7 @@ def _record(result: ExecuteRegrasp.Result | None, own: Verdict | None,
         theta_dot_final=result.theta_dot_final, catch_time=result.catch_time,
         energy_error_final=result.energy_error_final,
         peak_pivot_acceleration=result.peak_pivot_acceleration,
-        linear_slip_count=result.linear_slip_count,
+        linear_slip_count=result.linear_slip_count, identified=result.identified,
         message=_success_text(result) if verdict.outcome == Outcome.SUCCESS else "")
 
 
