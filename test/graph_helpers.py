@@ -16,6 +16,7 @@ from swingup_bringup.nodes import (
     friction_profiles,
     gripper_profiles,
     rate_overrides,
+    true_bar_files,
 )
 from swingup_supervisor.regrasp_client import as_dict, build_request, call
 
@@ -24,7 +25,7 @@ def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
                 env: dict | None = None, bag_dir: Path | None = None,
                 ideal_arm: bool = False, ideal_gripper: bool = False,
                 control_dt: float | None = None, sim_params: tuple[str, ...] = (),
-                ctrl_params: tuple[str, ...] = ()) -> Graph:
+                ctrl_params: tuple[str, ...] = (), true_bar: Path | None = None) -> Graph:
     """The graph without the recorder. One graph per domain at a time: two would talk.
     ``record``: the supervisor asks a recorder for episode bags, under ``bag_dir`` (the
     test's, never the checkout's ``bags/``). ``ideal_arm``: the node table's ideal_arm
@@ -32,7 +33,7 @@ def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
     ``ideal_gripper``: its ideal_gripper profile (the paper's instant gripper force).
     ``control_dt``: the graph's control period (``nodes.rate_overrides``), s;
     ``sim_params``, ``ctrl_params``: more ``name:=value`` for the simulator, the
-    controller."""
+    controller; ``true_bar``: the simulator's bar file (``scripts/demo --true-bar``)."""
     graph = Graph(log_dir=log_dir, env=env or ros_env())
     try:
         # The node table's friction_off, ideal_arm and ideal_gripper profiles, or none.
@@ -42,7 +43,8 @@ def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
         def rate(node: str) -> list[str]:
             return [f"{k}:={v}" for k, v in rate_overrides(node, control_dt).items()]
 
-        graph.start("simulator", profiles=profiles, params=[*rate("simulator"), *sim_params])
+        graph.start("simulator", profiles=profiles, params=[*rate("simulator"), *sim_params],
+                    files=true_bar_files("simulator", true_bar))
         graph.start("controller", profiles=profiles,
                     params=[*rate("controller"), *ctrl_params])
         bags = [f"bag_dir:={bag_dir or log_dir / 'bags'}"]

@@ -259,10 +259,10 @@ def test_the_launch_file_builds_the_table_with_stub_launch(
     *arguments, opaque = description.args[0]
     defaults = {a.args[0]: a.kwargs["default_value"] for a in arguments}
     assert defaults == {"friction": "true", "ideal_arm": "false", "ideal_gripper": "false",
-                        "control_dt": ""}
+                        "control_dt": "", "true_bar": ""}
     started = opaque.kwargs["function"]({"friction": friction, "ideal_arm": ideal_arm,
                                          "ideal_gripper": ideal_gripper,
-                                         "control_dt": control_dt})
+                                         "control_dt": control_dt, "true_bar": ""})
     assert [n.kwargs["name"] for n in started] == list(NODES)
     for node, (name, spec_) in zip(started, NODES.items(), strict=True):
         assert (node.kwargs["package"], node.kwargs["executable"]) == (spec_.package,
@@ -564,3 +564,91 @@ def test_the_readme_gives_the_measured_limit_ratios(monkeypatch):
                      r"the elbow's velocity limit", text)
     assert said is not None
     assert float(said[1]) == round(effort, 2) and float(said[2]) == round(speed, 2)
+
+
+def _launch_file(monkeypatch: pytest.MonkeyPatch) -> Any:
+    _stub_launch(monkeypatch)
+    path = ROOT / "src" / "swingup_bringup" / "launch" / "swingup.launch.py"
+    spec = importlib.util.spec_from_file_location("swingup_launch", path)
+    launch_file = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(launch_file)
+    return launch_file
+
+
+TRUE_BAR = """/**:
+  ros__parameters:
+    bar:
+      mass: 0.2052
+      inertia_com: 1.155e-4
+      com_offset: 0.072
+      nu: 0.003
+      gamma: 0.0036
+"""
+
+
+def test_true_bar_reaches_the_simulator_alone_in_launch_and_demo(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``true_bar:=FILE`` (stub launch) and ``scripts/demo --true-bar FILE`` (graph.py's
+    command lines): the simulator gets FILE after its bar.yaml (later files win, so its
+    bar is FILE's), the controller and the supervisor do not; and the simulator's merged
+    parameters are FILE's bar."""
+    from swingup_core.params import build, load_files
+
+    file = tmp_path / "true_bar.yaml"
+    file.write_text(TRUE_BAR)
+    launch_file = _launch_file(monkeypatch)
+    *_, opaque = launch_file.generate_launch_description().args[0]
+    started = opaque.kwargs["function"]({"friction": "true", "ideal_arm": "false",
+                                         "ideal_gripper": "false", "control_dt": "",
+                                         "true_bar": str(file)})
+    files = {n.kwargs["name"]: [p for p in n.kwargs["parameters"] if isinstance(p, str)]
+             for n in started}
+    assert files["simulator"][-1] == str(file.resolve())
+    assert files["simulator"].index(str(file.resolve())) > files["simulator"].index(
+        "/opt/share/swingup_core/config/bar.yaml")
+    assert all(str(file) not in f for name, f in files.items() if name != "simulator")
+    sim = command("simulator", files=table.true_bar_files("simulator", file))
+    assert sim[-2:] == ["--params-file", str(file.resolve())]
+    assert str(file) not in " ".join(command(
+        "controller", files=table.true_bar_files("controller", file)))
+    shipped = [sim[i + 1] for i, a in enumerate(sim) if a == "--params-file"]
+    bar = build(BarParams, load_files(shipped, "simulator"), "bar.")
+    assert (bar.mass, bar.com_offset, bar.nu) == (0.2052, 0.072, 0.003)
+    assert bar.mu == BarParams().mu  # not in FILE: bar.yaml's
+    assert table.true_bar_files("simulator", "") == []
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    (None, "does not exist"),
+    ("bar: [", "not valid YAML"),
+    ("/**:\n  ros__parameters:\n    bar:\n      mas: 0.2\n", "unknown parameter"),
+    ("/**:\n  ros__parameters:\n    sim:\n      control_dt: 0.002\n", "only bar"),
+    ("/**:\n  ros__parameters:\n    bar:\n      mass: -0.2\n", "mass"),
+    ("/**:\n  ros__parameters:\n    bar:\n      mass: 1\n", "decimal point"),
+    ("/**:\n  ros__parameters:\n    bar:\n      mass: heavy\n", "must be a number"),
+    ("/**:\n  ros__parameters:\n    bar:\n      nu: 0.01\n", "gamma"),
+    ("/**:\n  ros__parameters: {}\n", "no parameters"),
+])
+def test_a_bad_true_bar_is_a_clear_error(tmp_path: Path, text: str | None,
+                                         message: str) -> None:
+    """Missing file, bad YAML, a wrong key, another node's key, a negative mass, an integer
+    for a double, a word, nu above gamma, an empty file: a ConfigError (ValueError) naming
+    the file and what is wrong, raised before any node starts; ``scripts/demo`` turns it
+    into a usage error (exit 2)."""
+    file = tmp_path / "bar.yaml"
+    if text is not None:
+        file.write_text(text)
+    with pytest.raises(ValueError, match=message):
+        table.true_bar_files("simulator", file)
+    with pytest.raises(ConfigError, match=r"true bar|does not exist|not valid YAML"):
+        table.check_true_bar(file)
+
+
+def test_demo_refuses_a_bad_true_bar_before_starting_nodes(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    bar:\n      mass: -0.2\n")
+    done = subprocess.run([str(ROOT / "scripts" / "demo"), "--true-bar", str(bad)],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "true bar" in done.stderr and "mass" in done.stderr
+    assert "nodes started" not in done.stdout

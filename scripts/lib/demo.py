@@ -23,10 +23,12 @@ from graph import Graph
 
 from swingup_bringup.nodes import (
     arm_profiles,
+    check_true_bar,
     friction_profiles,
     gripper_profiles,
     rate_overrides,
     ros_value,
+    true_bar_files,
 )
 from swingup_supervisor.regrasp_client import as_dict, build_request, call, describe
 from swingup_supervisor.service_call import CallError
@@ -66,6 +68,10 @@ def parser() -> argparse.ArgumentParser:
                         "and the controller plans for no lag or delay "
                         "(controller.gripper_tau_s 0, controller.gripper_delay_s 0). Default: "
                         "the gripper as an actuator (config/sim.yaml sim.gripper_*)")
+    p.add_argument("--true-bar", type=Path, metavar="FILE",
+                   help="a bar parameter file in config/bar.yaml's layout (bar.* keys) for "
+                        "the simulator only: the 'unknown bar' the controller, which keeps "
+                        "config/bar.yaml, does not know (as the launch file's true_bar:=FILE)")
     p.add_argument("--json", action="store_true",
                    help="last line: one JSON object with the result")
     return p
@@ -97,7 +103,8 @@ def start_graph(graph: Graph, args: argparse.Namespace) -> None:
         return [f"{k}:={ros_value(v)}" for k, v in rate_overrides(node, args.control_dt).items()]
 
     graph.start("simulator", profiles=profiles,
-                params=[f"record_in_process:={'true' if hosted else 'false'}", *rate("simulator")])
+                params=[f"record_in_process:={'true' if hosted else 'false'}", *rate("simulator")],
+                files=true_bar_files("simulator", args.true_bar))
     graph.start("controller", profiles=profiles, params=rate("controller"))
     if not args.no_bag and not hosted:
         graph.start("bag_recorder")
@@ -114,7 +121,9 @@ def run(args: argparse.Namespace) -> int:
     arm = "the ideal arm (no limits)" if args.ideal_arm else "the UR5 with its URDF limits"
     gripper = "the ideal gripper" if args.ideal_gripper else "the gripper with its lag"
     print(f"demo: regrasp {theta_from:g} deg -> {theta_to:g} deg, pitch {pitch_text}, "
-          f"friction {args.friction}, {arm}, {gripper}; node logs in {logs}", flush=True)
+          f"friction {args.friction}, {arm}, {gripper}"
+          + (f", true bar {args.true_bar}" if args.true_bar else "")
+          + f"; node logs in {logs}", flush=True)
     graph = Graph(log_dir=logs)
     result = None
     try:
@@ -148,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
             "success": False, "message": "no result (interrupted or no supervisor)",
             "theta_final_deg": None, "theta_dot_final": None, "catch_time_s": None,
             "pitch_deg": pitch, "bag": None, "peak_joint_speed_ratio": None,
-            "peak_joint_effort_ratio": None, "limiting_joint": None}))
+            "peak_joint_effort_ratio": None, "limiting_joint": None, "identified": None}))
     return 0 if result is not None and result["success"] else 1
 
 
@@ -161,7 +170,13 @@ def _show_dead(graph: Graph) -> None:
 
 
 def main() -> int:
-    args = parser().parse_args()
+    cli = parser()
+    args = cli.parse_args()
+    if args.true_bar is not None:
+        try:  # a bad file is a usage error, before any node starts
+            args.true_bar = check_true_bar(args.true_bar)
+        except ValueError as exc:
+            cli.error(str(exc))
     signal.signal(signal.SIGTERM, _raise_interrupt)
     return run(args)
 

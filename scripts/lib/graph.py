@@ -73,13 +73,17 @@ def _executable(node: str) -> Path:
 
 
 def command(node: str, extra: list[str] | None = None, params: list[str] | None = None,
-            profiles: tuple[str, ...] | list[str] = ()) -> list[str]:
-    """The command line of ``node``: its executable, its parameter files, then the
-    ``profiles``' overrides and ``params`` (``name:=value``) as ``-p``, later ones winning."""
+            profiles: tuple[str, ...] | list[str] = (),
+            files: list[str] | None = None) -> list[str]:
+    """The command line of ``node``: its executable, its parameter files and ``files``
+    after them (e.g. ``nodes.true_bar_files``), then the ``profiles``' overrides and
+    ``params`` (``name:=value``) as ``-p``, later ones winning."""
     exe = _executable(node)
     if not exe.exists():
         raise FileNotFoundError(f"{exe} is missing: run scripts/setup")
     ros_args = ["--ros-args", *_files(node)]
+    for file in files or []:
+        ros_args += ["--params-file", file]
     for override in [*param_args(node, profiles), *(params or [])]:
         ros_args += ["-p", override]
     return [str(exe), *(extra or []), *ros_args]
@@ -104,15 +108,18 @@ class Graph:
     processes: list[Process] = field(default_factory=list)
 
     def start(self, node: str, params: list[str] | None = None, name: str | None = None,
-              profiles: tuple[str, ...] | list[str] = ()) -> Process:
-        """Start ``node`` (a :data:`NODES` entry) with ``profiles`` and ``-p params``."""
+              profiles: tuple[str, ...] | list[str] = (),
+              files: list[str] | None = None) -> Process:
+        """Start ``node`` (a :data:`NODES` entry) with ``profiles``, ``-p params`` and the
+        extra parameter ``files`` after its own."""
         name = name or node
         log = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             log = self.log_dir / f"{name}.log"
         out = open(log, "w") if log else subprocess.DEVNULL  # noqa: SIM115
-        proc = subprocess.Popen(command(node, params=params, profiles=profiles), cwd=ROOT,
+        proc = subprocess.Popen(command(node, params=params, profiles=profiles, files=files),
+                                cwd=ROOT,
                                 env=self.env, stdout=out, stderr=subprocess.STDOUT,
                                 start_new_session=True, preexec_fn=die_with_parent())
         process = Process(name, proc, log)

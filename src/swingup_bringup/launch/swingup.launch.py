@@ -1,5 +1,6 @@
 """The whole graph on a full ROS 2 Jazzy install: ``ros2 launch swingup_bringup
-swingup.launch.py [friction:=false] [ideal_arm:=true] [ideal_gripper:=true] [control_dt:=0.002]``.
+swingup.launch.py [friction:=false] [ideal_arm:=true] [ideal_gripper:=true] [control_dt:=0.002]
+[true_bar:=FILE]``.
 
 Every node, its package, executable and parameter files come from the one table,
 ``swingup_bringup.nodes`` (which ``scripts/demo`` and ``scripts/<node>`` read too, through
@@ -14,7 +15,9 @@ runs the whole graph at 500 Hz (the simulator's ``sim.control_dt`` and the contr
 ``scripts/demo --control-dt 0.002``. ``ideal_gripper:=true``
 is its ``ideal_gripper`` profile: the paper's instant gripper force in the simulator
 (``sim.gripper: ideal``) *and* a controller that plans for no lag and no delay, as
-``scripts/demo --ideal-gripper``.
+``scripts/demo --ideal-gripper``. ``true_bar:=FILE`` gives the simulator alone a bar file
+after its bar.yaml (the "unknown bar": the controller and supervisor keep bar.yaml), as
+``scripts/demo --true-bar FILE``; the file is checked first (``nodes.check_true_bar``).
 """
 
 from pathlib import Path
@@ -33,6 +36,7 @@ from swingup_bringup.nodes import (
     gripper_profiles,
     overrides,
     rate_overrides,
+    true_bar_files,
 )
 
 
@@ -44,9 +48,10 @@ def _nodes(context, *_args, **_kwargs) -> list:
     profiles = (*friction_profiles(LaunchConfiguration("friction").perform(context)),
                 *arm_profiles(LaunchConfiguration("ideal_arm").perform(context)),
                 *gripper_profiles(LaunchConfiguration("ideal_gripper").perform(context)))
+    true_bar = LaunchConfiguration("true_bar").perform(context)
     actions = []
     for name, spec in NODES.items():
-        parameters: list = [_config(f) for f in spec.files]
+        parameters: list = [*(_config(f) for f in spec.files), *true_bar_files(name, true_bar)]
         extra = {**overrides(name, profiles),
                  **rate_overrides(name, LaunchConfiguration("control_dt").perform(context))}
         if extra:
@@ -73,5 +78,9 @@ def generate_launch_description() -> LaunchDescription:
                               description="true: the paper's instant gripper force in the "
                                           "simulator (sim.gripper ideal) and a controller "
                                           "that plans for no gripper lag or delay"),
+        DeclareLaunchArgument("true_bar", default_value="",
+                              description="a bar parameter file (config/bar.yaml's layout) "
+                                          "for the simulator only: the true bar the "
+                                          "controller does not know; empty: bar.yaml"),
         OpaqueFunction(function=_nodes),
     ])

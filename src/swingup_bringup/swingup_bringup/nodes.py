@@ -6,7 +6,8 @@ Pure Python (no launch, no rclpy): ``launch/swingup.launch.py`` turns it into la
 ``config/``). Both apply the same profiles, so ``ros2 launch ... friction:=false``,
 ``scripts/demo --friction off`` and the tests' frictionless graph mean the same thing, and
 ``ros2 launch ... ideal_arm:=true`` and ``scripts/demo --ideal-arm`` too, and
-``ideal_gripper:=true`` and ``scripts/demo --ideal-gripper``.
+``ideal_gripper:=true`` and ``scripts/demo --ideal-gripper``, and ``true_bar:=FILE`` and
+``scripts/demo --true-bar FILE`` (:func:`true_bar_files`).
 
 A node started with no parameter file at all runs on the same values (every parameter is
 declared with its default from the shipped file, ``swingup_core.params.shipped``); the files
@@ -17,7 +18,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
+
+from swingup_core.bar import BarParams
+from swingup_core.params import ConfigError, build, config_dir, load_files
 
 #: Parameter file -> the package that owns and installs it (``share/<pkg>/config``).
 CONFIG_OWNER: dict[str, str] = {
@@ -142,6 +147,50 @@ def gripper_profiles(ideal_gripper: bool | str) -> tuple[str, ...]:
     """The profiles of the launch file's ``ideal_gripper`` argument and of ``scripts/demo
     --ideal-gripper``: ``ideal_gripper`` or none (the gripper as an actuator)."""
     return _switch("ideal_gripper", ideal_gripper)
+
+
+#: The node that plays the world: the only one a true-bar file reaches (the controller and
+#: the supervisor keep bar.yaml, the bar as the user believes it).
+TRUE_BAR_NODE = "simulator"
+
+
+def check_true_bar(path: str | Path) -> Path:
+    """The absolute path of a true-bar file, checked: a ROS parameter file (bar.yaml's
+    layout) of ``bar.*`` keys only, each a BarParams field, floats with a decimal point (a
+    double parameter refuses an integer literal), and with bar.yaml's values for the rest a
+    valid bar (m, I, l, nu, gamma, mu, g > 0, gamma >= nu). Raises ConfigError (a
+    ValueError) saying what is wrong, so a bad file stops the command before any node
+    starts instead of crashing the simulator."""
+    file = Path(path).expanduser().resolve()
+    given = load_files([file], TRUE_BAR_NODE)
+    if not given:
+        raise ConfigError(f"true bar {file}: no parameters (expected bar.mass, ... under "
+                          "/**: ros__parameters:, as config/bar.yaml)")
+    other = sorted(k for k in given if not k.startswith("bar."))
+    if other:
+        raise ConfigError(f"true bar {file}: only bar.* parameters belong in it, got "
+                          f"{', '.join(other)}")
+    integers = sorted(k for k, v in given.items() if isinstance(v, int)
+                      and not isinstance(v, bool))
+    if integers:
+        raise ConfigError(f"true bar {file}: {', '.join(integers)} must be written with a "
+                          "decimal point (ROS refuses an integer for a double parameter)")
+    shipped = config_dir("swingup_core", "bar.yaml") / "bar.yaml"
+    try:
+        build(BarParams, load_files([shipped, file], TRUE_BAR_NODE), "bar.", strict=True)
+    except ConfigError as exc:
+        raise ConfigError(f"true bar {file}: {exc}") from None
+    return file
+
+
+def true_bar_files(node: str, path: str | Path | None) -> list[str]:
+    """The parameter files ``node`` gets after its own for ``scripts/demo --true-bar FILE``
+    and the launch file's ``true_bar:=FILE`` (empty or None: none): the checked FILE for the
+    simulator, whose bar it overrides (later files win), nothing for the other nodes."""
+    if path is None or str(path).strip() == "":
+        return []
+    file = check_true_bar(str(path).strip())
+    return [str(file)] if node == TRUE_BAR_NODE else []
 
 
 def ros_value(value: Any) -> str:
