@@ -29,3 +29,8 @@
       rate_window: 21             # 1, samples of the centred moving average of theta_dot that
                                   # finds the turning points
       windows_per_half_swing: 2   # 1, modulating-function windows per half-swing
+      # The controller's PROBE phase holds the bar clamped at rest this long after the probe
+      # while the fit (~1-4 s of wall time) runs on its worker thread: a fixed number of
+      # steps, so that a regrasp's course does not depend on the fit's wall time (it holds on
+      # past this, only then, if the fit is slower than the held steps)
+      fit_hold_s: 2.0             # s (sim)

@@ -408,7 +408,8 @@ def test_the_probe_phase_identifies_the_bar_and_the_regrasp_succeeds_from_there(
     assert found == ident.identify(reference.arm, data, CFG, NOMINAL)
     assert rec.theta_after_probe == data.final_theta < THETA0
     probing = phases.index(Phase.IMPACT)
-    assert set(phases[:probing]) == {Phase.PROBE} and probing == len(data.t)
+    held = round(CFG.fit_hold_s / DT)  # clamped at rest while the fit runs
+    assert set(phases[:probing]) == {Phase.PROBE} and probing == len(data.t) + held
     _, travel = ident.budget(CFG, NOMINAL, DT, THETA0 + PITCH)
     assert found.probe_travel_m <= travel
     assert controller.bar_file == found.bar_params(NOMINAL)

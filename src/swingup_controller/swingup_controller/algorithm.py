@@ -224,6 +224,7 @@ class RegraspController:
         #: until it is in, each state is answered clamped at rest (PROBE), so the simulator's
         #: watchdog sees commands; False (headless): it runs at once, in the step.
         self.defer_fit = False
+        self._fit_held = 0  # steps held clamped after the probe (ProbeConfig.fit_hold_s)
         self.phase = Phase.IDLE
         self.record = Record()
         self._goal: RegraspGoal | None = None
@@ -316,7 +317,7 @@ class RegraspController:
         self.bar_file = self.bar_configured  # a last regrasp's identified bar is not this one's
         self._reset_episode_state()
         self.phase = Phase.PROBE if goal.identify else Phase.IMPACT
-        self._probe, self._found = None, None
+        self._probe, self._found, self._fit_held = None, None, 0
         self.record = Record(phase=self.phase)
         self._last_key = None  # the state we answered IDLE to gets a fresh answer now
         limits = ("identifying the bar first, " if goal.identify else "") + (
@@ -570,7 +571,9 @@ class RegraspController:
     def identifying(self) -> bool:
         """The probe has ended and its fit (:meth:`identify_probe`) has not run yet: it runs
         in the next step, or with ``defer_fit`` on the caller's worker thread (the node's:
-        the fit takes seconds, which must not block its executor)."""
+        the fit takes seconds, which must not block its executor). Either way the bar is
+        then held clamped at rest for ``fit_hold_s`` (longer only if the fit is not in by
+        then), so the regrasp's course is the same headless and over the graph."""
         return (self.phase == Phase.PROBE and self._probe is not None and self._probe.done
                 and self._found is None)
 
@@ -591,12 +594,15 @@ class RegraspController:
 
     def _end_probe(self, state: PlantState) -> Command:
         """The regrasp from here with the identified bar as the bar file (module doc)."""
-        if self.defer_fit and self._found is None:  # the fit is running: clamped at rest
+        if not self.defer_fit:
+            self.identify_probe()
+        held = self._fit_held < round(self.probe_cfg.fit_hold_s / self.cfg.control_period_s)
+        if held or self._found is None:  # the fit's time (fit_hold_s): clamped at rest
+            self._fit_held += 1
             a = grip.brake_acceleration(state.pivot_velocity, self.cfg.brake_decel,
                                         self.cfg.control_period_s)
             self._commit(self.probe_cfg.clamp_force)
             return Command(a, self.probe_cfg.clamp_force, Phase.PROBE)
-        self.identify_probe()
         found, bar = self._found
         arm = self._arm_sample
         if found is None:

@@ -125,12 +125,15 @@ class ProbeConfig:
     kick_s: float = doc("duration of each of the kick's four pulses, s")
     rate_window: int = doc("samples of the moving average of theta_dot for turning points, 1")
     windows_per_half_swing: int = doc("modulating-function windows per half-swing, 1")
+    fit_hold_s: float = doc(
+        "after the probe, the bar held clamped at rest while the fit runs (the controller's "
+        "PROBE phase; the same steps headless and over the graph), s")
 
     def __post_init__(self) -> None:
         require_positive(self, "travel", "period_s", "clamp_force", "slip_margin",
                          "swing_timeout_s", "min_amplitude", "stuck_s", "stuck_rate",
                          "kick_acceleration", "kick_s")
-        require_non_negative(self, "settle_s")
+        require_non_negative(self, "settle_s", "fit_hold_s")
         for name in ("cycles", "half_swings", "rate_window", "windows_per_half_swing"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
