@@ -18,6 +18,7 @@ from swingup_bringup.nodes import (
     gripper_profiles,
     rate_overrides,
     recorder_profiles,
+    true_bar_files,
 )
 from swingup_supervisor.regrasp_client import as_dict, build_request, call
 
@@ -26,7 +27,8 @@ def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
                 env: dict | None = None, bag_dir: Path | None = None,
                 ideal_arm: bool = False, ideal_gripper: bool = False,
                 control_dt: float | None = None, sim_params: tuple[str, ...] = (),
-                recorder: str | None = None) -> Graph:
+                recorder: str | None = None, ctrl_params: tuple[str, ...] = (),
+                true_bar: Path | None = None) -> Graph:
     """The graph. One graph per domain at a time: two would talk.
     ``record``: the supervisor asks the recorder for episode bags, under ``bag_dir`` (the
     test's, never the checkout's ``bags/``); ``recorder``: how the graph records (the node
@@ -35,7 +37,8 @@ def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
     profile (no URDF limits in the simulator, the controller's unlimited law);
     ``ideal_gripper``: its ideal_gripper profile (the paper's instant gripper force).
     ``control_dt``: the graph's control period (``nodes.rate_overrides``), s;
-    ``sim_params``: more ``name:=value`` for the simulator."""
+    ``sim_params``, ``ctrl_params``: more ``name:=value`` for the simulator, the
+    controller; ``true_bar``: the simulator's bar file (``scripts/demo --true-bar``)."""
     graph = Graph(log_dir=log_dir, env=env or ros_env())
     recorder = recorder or ("in_process" if record else "off")
     bags = bag_dir or log_dir / "bags"
@@ -43,11 +46,13 @@ def start_graph(log_dir: Path, friction: bool = True, record: bool = False,
         # The node table's friction_off, ideal_arm, ideal_gripper and recorder profiles.
         profiles = (*friction_profiles(friction), *arm_profiles(ideal_arm),
                     *gripper_profiles(ideal_gripper), *recorder_profiles(recorder))
-        params = {"simulator": list(sim_params), "bag_recorder": [f"bag_root:={bags}"],
+        params = {"simulator": list(sim_params), "controller": list(ctrl_params),
+                  "bag_recorder": [f"bag_root:={bags}"],
                   "supervisor": [f"record_episodes:={str(record).lower()}", f"bag_dir:={bags}"]}
         for name in graph_nodes(recorder):
             rate = [f"{k}:={v}" for k, v in rate_overrides(name, control_dt).items()]
-            graph.start(name, profiles=profiles, params=[*rate, *params.get(name, [])])
+            graph.start(name, profiles=profiles, params=[*rate, *params.get(name, [])],
+                        files=true_bar_files(name, true_bar))
     except BaseException:
         graph.stop()  # never leave half a graph running in the test domain
         raise

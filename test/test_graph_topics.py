@@ -33,9 +33,10 @@ def recorded_graph(tmp_path_factory):
 #: Issue 14: each per-step topic's readers on the default graph (node names). The state goes
 #: to the controller, the command to the simulator, and nothing else: not the supervisor
 #: (it follows the controller's action and the simulator's status), not the recorder (the
-#: simulator hands these to it in its own process).
+#: simulator hands these to it in its own process). The controller also reads the joint
+#: states: its identification probe (issue 13, ``controller.identify``) needs the efforts.
 PER_STEP_READERS = {"/swingup/object_state": ["controller"], "/swingup/command": ["simulator"],
-                    "/clock": [], "/joint_states": []}
+                    "/clock": [], "/joint_states": ["controller"]}
 
 
 def topic_types(node) -> dict[str, list[str]]:

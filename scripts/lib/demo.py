@@ -24,6 +24,7 @@ from graph import Graph
 
 from swingup_bringup.nodes import (
     arm_profiles,
+    check_true_bar,
     free_running_profiles,
     friction_profiles,
     graph_nodes,
@@ -31,6 +32,7 @@ from swingup_bringup.nodes import (
     rate_overrides,
     recorder_profiles,
     ros_value,
+    true_bar_files,
 )
 from swingup_supervisor.regrasp_client import as_dict, build_request, call, describe
 from swingup_supervisor.service_call import CallError
@@ -75,6 +77,10 @@ def parser() -> argparse.ArgumentParser:
                    help="the simulator runs in real time holding the last command (a robot "
                         "driver), the controller answers the newest state behind the EKF "
                         "(the node table's free_running profile). Default: lockstep")
+    p.add_argument("--true-bar", type=Path, metavar="FILE",
+                   help="a bar parameter file in config/bar.yaml's layout (bar.* keys) for "
+                        "the simulator only: the 'unknown bar' the controller, which keeps "
+                        "config/bar.yaml, does not know (as the launch file's true_bar:=FILE)")
     p.add_argument("--json", action="store_true",
                    help="last line: one JSON object with the result")
     return p
@@ -112,7 +118,8 @@ def start_graph(graph: Graph, args: argparse.Namespace) -> None:
         sup_params.append(f"first_bag_path:={args.bag.resolve()}")
     params = {"supervisor": sup_params}
     for name in graph_nodes(recorder):
-        graph.start(name, profiles=profiles, params=[*rate(name), *params.get(name, [])])
+        graph.start(name, profiles=profiles, params=[*rate(name), *params.get(name, [])],
+                    files=true_bar_files(name, args.true_bar))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -122,7 +129,9 @@ def run(args: argparse.Namespace) -> int:
     arm = "the ideal arm (no limits)" if args.ideal_arm else "the UR5 with its URDF limits"
     gripper = "the ideal gripper" if args.ideal_gripper else "the gripper with its lag"
     print(f"demo: regrasp {theta_from:g} deg -> {theta_to:g} deg, pitch {pitch_text}, "
-          f"friction {args.friction}, {arm}, {gripper}; node logs in {logs}", flush=True)
+          f"friction {args.friction}, {arm}, {gripper}"
+          + (f", true bar {args.true_bar}" if args.true_bar else "")
+          + f"; node logs in {logs}", flush=True)
     graph = Graph(log_dir=logs)
     result = None
     try:
@@ -158,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
             "success": False, "message": "no result (interrupted or no supervisor)",
             "theta_final_deg": None, "theta_dot_final": None, "catch_time_s": None,
             "pitch_deg": pitch, "bag": None, "peak_joint_speed_ratio": None,
-            "peak_joint_effort_ratio": None, "limiting_joint": None}))
+            "peak_joint_effort_ratio": None, "limiting_joint": None, "identified": None}))
     return 0 if result is not None and result["success"] else 1
 
 
@@ -171,7 +180,13 @@ def _show_dead(graph: Graph) -> None:
 
 
 def main() -> int:
-    args = parser().parse_args()
+    cli = parser()
+    args = cli.parse_args()
+    if args.true_bar is not None:
+        try:  # a bad file is a usage error, before any node starts
+            args.true_bar = check_true_bar(args.true_bar)
+        except ValueError as exc:
+            cli.error(str(exc))
     signal.signal(signal.SIGTERM, _raise_interrupt)
     return run(args)
 

@@ -1,5 +1,6 @@
 """The whole graph on a full ROS 2 Jazzy install: ``ros2 launch swingup_bringup
-swingup.launch.py [friction:=false] [ideal_arm:=true] [ideal_gripper:=true] [control_dt:=0.002]``.
+swingup.launch.py [friction:=false] [ideal_arm:=true] [ideal_gripper:=true] [control_dt:=0.002]
+[true_bar:=FILE]``.
 
 Every node, its package, executable and parameter files come from the one table,
 ``swingup_bringup.nodes`` (which ``scripts/demo`` and ``scripts/<node>`` read too, through
@@ -19,6 +20,9 @@ is its ``ideal_gripper`` profile: the paper's instant gripper force in the simul
 by default (``record_in_process``), as ``scripts/demo --recorder dds``; ``recorder:=off``
 records nothing. ``free_running:=true`` is the table's ``free_running`` profile, as
 ``scripts/demo --free-running``.
+``true_bar:=FILE`` gives the simulator alone a bar file
+after its bar.yaml (the "unknown bar": the controller and supervisor keep bar.yaml), as
+``scripts/demo --true-bar FILE``; the file is checked first (``nodes.check_true_bar``).
 """
 
 from pathlib import Path
@@ -40,6 +44,7 @@ from swingup_bringup.nodes import (
     overrides,
     rate_overrides,
     recorder_profiles,
+    true_bar_files,
 )
 
 
@@ -54,10 +59,11 @@ def _nodes(context, *_args, **_kwargs) -> list:
     recorder = LaunchConfiguration("recorder").perform(context)
     profiles = (*profiles, *recorder_profiles(recorder),
                 *free_running_profiles(LaunchConfiguration("free_running").perform(context)))
+    true_bar = LaunchConfiguration("true_bar").perform(context)
     actions = []
     for name in graph_nodes(recorder):
         spec = NODES[name]
-        parameters: list = [_config(f) for f in spec.files]
+        parameters: list = [*(_config(f) for f in spec.files), *true_bar_files(name, true_bar)]
         extra = {**overrides(name, profiles),
                  **rate_overrides(name, LaunchConfiguration("control_dt").perform(context))}
         if extra:
@@ -92,5 +98,9 @@ def generate_launch_description() -> LaunchDescription:
                               description="true: the simulator runs in real time holding the "
                                           "last command, the controller answers the newest "
                                           "state behind the EKF (issue 14); false: lockstep"),
+        DeclareLaunchArgument("true_bar", default_value="",
+                              description="a bar parameter file (config/bar.yaml's layout) "
+                                          "for the simulator only: the true bar the "
+                                          "controller does not know; empty: bar.yaml"),
         OpaqueFunction(function=_nodes),
     ])

@@ -7,7 +7,8 @@ Pure Python (no launch, no rclpy): ``launch/swingup.launch.py`` turns it into la
 ``scripts/demo --friction off`` and the tests' frictionless graph mean the same thing, and
 ``ros2 launch ... ideal_arm:=true`` and ``scripts/demo --ideal-arm`` too, and
 ``ideal_gripper:=true`` and ``scripts/demo --ideal-gripper``, and ``recorder:=dds`` and
-``scripts/demo --recorder dds``.
+``scripts/demo --recorder dds``, and ``true_bar:=FILE`` and
+``scripts/demo --true-bar FILE`` (:func:`true_bar_files`).
 
 Recording (issue 14): by default the simulator hosts the bag recorder
 (``record_in_process``, config/sim.yaml), so the graph has no ``bag_recorder`` process and
@@ -25,7 +26,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
+
+from swingup_core.bar import BarParams
+from swingup_core.params import ConfigError, build, config_dir, load_files
 
 #: Parameter file -> the package that owns and installs it (``share/<pkg>/config``).
 CONFIG_OWNER: dict[str, str] = {
@@ -52,7 +57,8 @@ class NodeSpec:
 NODES: dict[str, NodeSpec] = {
     "simulator": NodeSpec("swingup_sim", "simulator",
                           ("bar.yaml", "sim.yaml", "imperfections.yaml")),
-    "controller": NodeSpec("swingup_controller", "controller", ("bar.yaml", "controller.yaml")),
+    "controller": NodeSpec("swingup_controller", "controller",
+                           ("bar.yaml", "controller.yaml", "identification.yaml")),
     "bag_recorder": NodeSpec("mcap_recorder", "bag_recorder", ("recorder.yaml",)),
     "supervisor": NodeSpec("swingup_supervisor", "supervisor", ("supervisor.yaml",)),
 }
@@ -62,10 +68,11 @@ PROFILES: dict[str, dict[str, dict[str, Any]]] = {
     # The paper's eq. (15) assumption on both sides: the simulator drags nothing on a
     # slipping bar, and the controller runs the bare law (18), since the friction
     # compensation and the bleed need friction to act on (with the compensated law the
-    # README's first case aborts at the edge of the arm's reach).
+    # README's first case aborts at the edge of the arm's reach). No identification either:
+    # the probe fits nu > 0 (BarParams), and a bar without friction has none to find.
     "friction_off": {
         "simulator": {"sim.friction_enabled": False},
-        "controller": {"controller.law": "paper"},
+        "controller": {"controller.law": "paper", "controller.identify": False},
     },
     # The paper's ideal arm (Section III-A) on both sides: the simulator enforces none of
     # the UR5's URDF limits (no torque saturation, no protective stop) and the controller
@@ -201,6 +208,50 @@ def free_running_profiles(free_running: bool | str) -> tuple[str, ...]:
     """The profiles of the launch file's ``free_running`` argument and of ``scripts/demo
     --free-running``: ``free_running`` or none (lockstep)."""
     return _switch("free_running", free_running)
+
+
+#: The node that plays the world: the only one a true-bar file reaches (the controller and
+#: the supervisor keep bar.yaml, the bar as the user believes it).
+TRUE_BAR_NODE = "simulator"
+
+
+def check_true_bar(path: str | Path) -> Path:
+    """The absolute path of a true-bar file, checked: a ROS parameter file (bar.yaml's
+    layout) of ``bar.*`` keys only, each a BarParams field, floats with a decimal point (a
+    double parameter refuses an integer literal), and with bar.yaml's values for the rest a
+    valid bar (m, I, l, nu, gamma, mu, g > 0, gamma >= nu). Raises ConfigError (a
+    ValueError) saying what is wrong, so a bad file stops the command before any node
+    starts instead of crashing the simulator."""
+    file = Path(path).expanduser().resolve()
+    given = load_files([file], TRUE_BAR_NODE)
+    if not given:
+        raise ConfigError(f"true bar {file}: no parameters (expected bar.mass, ... under "
+                          "/**: ros__parameters:, as config/bar.yaml)")
+    other = sorted(k for k in given if not k.startswith("bar."))
+    if other:
+        raise ConfigError(f"true bar {file}: only bar.* parameters belong in it, got "
+                          f"{', '.join(other)}")
+    integers = sorted(k for k, v in given.items() if isinstance(v, int)
+                      and not isinstance(v, bool))
+    if integers:
+        raise ConfigError(f"true bar {file}: {', '.join(integers)} must be written with a "
+                          "decimal point (ROS refuses an integer for a double parameter)")
+    shipped = config_dir("swingup_core", "bar.yaml") / "bar.yaml"
+    try:
+        build(BarParams, load_files([shipped, file], TRUE_BAR_NODE), "bar.", strict=True)
+    except ConfigError as exc:
+        raise ConfigError(f"true bar {file}: {exc}") from None
+    return file
+
+
+def true_bar_files(node: str, path: str | Path | None) -> list[str]:
+    """The parameter files ``node`` gets after its own for ``scripts/demo --true-bar FILE``
+    and the launch file's ``true_bar:=FILE`` (empty or None: none): the checked FILE for the
+    simulator, whose bar it overrides (later files win), nothing for the other nodes."""
+    if path is None or str(path).strip() == "":
+        return []
+    file = check_true_bar(str(path).strip())
+    return [str(file)] if node == TRUE_BAR_NODE else []
 
 
 def ros_value(value: Any) -> str:
