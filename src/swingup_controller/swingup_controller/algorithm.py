@@ -637,6 +637,10 @@ class RegraspController:
             self._found = (found, found.bar_params(nominal))
         except ValueError as exc:
             self._found = (None, f"probe: {exc}")
+        except Exception as exc:
+            # Any other failure ends the probe too: on the node's worker thread an uncaught
+            # one would leave the regrasp held in PROBE for good.
+            self._found = (None, f"probe: {type(exc).__name__}: {exc}")
 
     def _end_probe(self, state: PlantState) -> Command:
         """The regrasp from here with the identified bar as the bar file (module doc)."""
