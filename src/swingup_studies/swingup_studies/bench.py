@@ -159,21 +159,23 @@ def bench_plan(rounds: int) -> dict[str, Any]:
 def _library():
     """What a library regrasp needs: the bar, the configs, a plan of the paper's case."""
     from swingup_controller.config import ControllerConfig
+    from swingup_controller.limits import ArmSpec
     from swingup_controller.request import plan
-    from swingup_core import arm as arm_model
     from swingup_core.bar import BarParams
     from swingup_sim.simulator import SimConfig, Simulator
+    from swingup_studies.headless import travel_function
 
     bar, cfg = BarParams(), ControllerConfig()
     sim = Simulator(bar, SimConfig())
-    geo, margin = sim.arm.geometry, sim.cfg.singularity_margin
-
-    def travel(psi: float) -> tuple[float, float]:
-        _, z = arm_model.default_pivot(geo, psi)
-        return arm_model.travel_limits(geo, z, psi, margin)
+    sim_cfg = sim.cfg
+    # As headless.plan_regrasp, uncached (the plan's time is measured): with the arm, so the
+    # plan and the goal carry the arm's line and the controller respects the UR5's limits.
+    arm = ArmSpec(sim_cfg.gripper_length, sim_cfg.singularity_margin, bar.gravity)
+    travel = travel_function(sim_cfg)
 
     def make_plan(theta_from: float, theta_to: float, pitch: float):
-        return plan(D(theta_from), D(theta_to), D(pitch), 0.0, 0.0, 0.0, 0.0, bar, cfg, travel)
+        return plan(D(theta_from), D(theta_to), D(pitch), 0.0, 0.0, 0.0, 0.0, bar, cfg, travel,
+                    friction=sim_cfg.friction_enabled, arm=arm)
 
     return bar, cfg, sim, make_plan
 
@@ -184,8 +186,12 @@ def closed_loop(sim, bar, cfg, regrasp, observer=None):
     from swingup_controller.rollout import run
 
     sim.reset(regrasp.theta_initial, regrasp.pitch, regrasp.theta_goal, regrasp.pivot_x)
+    # With the arm's line (goal_fields): the controller then runs the law that respects the
+    # UR5's limits, which the simulator enforces (without it: the ideal arm's law, which
+    # the limited plant cannot follow, and no catch).
     goal = RegraspGoal(sim.state.episode, regrasp.theta_goal, regrasp.pitch, regrasp.gain,
-                       regrasp.impact, regrasp.tolerance, regrasp.timeout)
+                       regrasp.impact, regrasp.tolerance, regrasp.timeout,
+                       **regrasp.goal_fields())
     limit = regrasp.timeout + cfg.settle_timeout_s + 1.0
     return run(RegraspController(bar, cfg), sim, goal, limit, observer)
 
@@ -299,7 +305,8 @@ def _library_split(sim, bar, cfg, regrasp) -> dict[str, float]:
     for _ in range(3):
         sim.reset(regrasp.theta_initial, regrasp.pitch, regrasp.theta_goal, regrasp.pivot_x)
         ctl = RegraspController(bar, cfg)
-        ctl.arm(RegraspGoal(sim.state.episode, regrasp.theta_goal, regrasp.pitch))
+        ctl.arm(RegraspGoal(sim.state.episode, regrasp.theta_goal, regrasp.pitch,
+                            **regrasp.goal_fields()))
         t_ctl = t_sim = 0.0
         steps = 0
         clock = time.perf_counter
