@@ -23,8 +23,11 @@
       friction_learning_band: 0.25  # 1, |nu_measured / bar.nu - 1| beyond which it is used
       # The bar identified on the robot before each regrasp (issue 13, beyond the paper,
       # which knows m, I, l): the probe of config/identification.yaml, then the regrasp
-      # planned with the identified bar from where the probe left it; false: bar.yaml as is
-      identify: true
+      # planned with the identified bar from where the probe left it; false: bar.yaml as is.
+      # Off by default for now: the fit runs seconds on a thread of the controller's process
+      # and starves its lockstep answers under load (the simulator's watchdog safe-stopped
+      # test_faults' regrasps); scripts/demo --identify turns it on.
+      identify: false
       accel_limit: 40.0             # m/s^2, limit on the commanded pivot acceleration
       # The arm's limits (beyond the paper): urdf = the UR5's joint velocity/effort limits
       # bound every command (speed within the posture's maximum, room to stop, torque);

@@ -2,7 +2,7 @@
 
 The simulator runs a bar 20 % off the controller's bar.yaml (m x1.2, I x1.5, l x0.9,
 nu x2: the "unknown bar", given as ``scripts/demo --true-bar`` gives it, a parameter file
-after the simulator's bar.yaml). The controller (``controller.identify``, the default)
+after the simulator's bar.yaml). The controller (``controller.identify:=true``)
 probes it in the regrasp's own episode from ObjectState and /joint_states, plans with what
 it found from where the probe left the bar, and the paper's first case succeeds; the
 supervisor's response carries the identified bar within issue 13's bounds of the true one,
@@ -37,7 +37,8 @@ def test_a_bar_20_percent_off_is_identified_and_regrasped_over_the_graph(
         client_node, tmp_path) -> None:
     bar = tmp_path / "true_bar.yaml"
     bar.write_text(TRUE_BAR)
-    graph = start_graph(tmp_path / "logs", true_bar=bar)
+    graph = start_graph(tmp_path / "logs", true_bar=bar,
+                        ctrl_params=("controller.identify:=true",))
     try:
         result = regrasp(client_node, 80.0, -110.0, 130.0)
     finally:

@@ -612,6 +612,7 @@ def test_true_bar_reaches_the_simulator_alone_in_launch_and_demo(
     *_, opaque = launch_file.generate_launch_description().args[0]
     started = opaque.kwargs["function"]({"friction": "true", "ideal_arm": "false",
                                          "ideal_gripper": "false", "control_dt": "",
+                                         "recorder": "in_process", "free_running": "false",
                                          "true_bar": str(file)})
     files = {n.kwargs["name"]: [p for p in n.kwargs["parameters"] if isinstance(p, str)]
              for n in started}

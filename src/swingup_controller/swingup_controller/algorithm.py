@@ -624,23 +624,21 @@ class RegraspController:
                 and self._found is None)
 
     def identify_probe(self) -> None:
-        """The fit of the probe's log (``identification.identify``): the identified bar, or
-        why not (ValueError: too little data, a bar that is no bar). Pure computation on
-        the log; idempotent."""
+        """The fit of the probe's log (:func:`fit_probe`), here; idempotent."""
+        job = self.fit_job()
+        if job is not None:
+            self.set_found(fit_probe(*job))
+
+    def fit_job(self) -> tuple[BarParams, float, Any, Any] | None:
+        """:func:`fit_probe`'s arguments (for a caller that fits elsewhere: the node, in a
+        worker process), or None when there is nothing to fit."""
         if self._found is not None or self._probe is None:
-            return
-        goal, nominal = self._goal, self.bar_file
-        try:
-            found = identification.identify(
-                arm_model.build_arm(nominal, goal.gripper_length), self._probe.data,
-                self.probe_cfg, nominal)
-            self._found = (found, found.bar_params(nominal))
-        except ValueError as exc:
-            self._found = (None, f"probe: {exc}")
-        except Exception as exc:
-            # Any other failure ends the probe too: on the node's worker thread an uncaught
-            # one would leave the regrasp held in PROBE for good.
-            self._found = (None, f"probe: {type(exc).__name__}: {exc}")
+            return None
+        return self.bar_file, self._goal.gripper_length, self._probe.data, self.probe_cfg
+
+    def set_found(self, found: tuple[Any, BarParams | str]) -> None:
+        """What :func:`fit_probe` returned: (Identified, its bar) or (None, why not)."""
+        self._found = found
 
     def _end_probe(self, state: PlantState) -> Command:
         """The regrasp from here with the identified bar as the bar file (module doc)."""
@@ -999,3 +997,21 @@ class RegraspController:
         peak = self.record.peak_pivot_acceleration
         self.record.peak_pivot_acceleration = max(peak, abs(a))
         return Command(a, force, phase)
+
+
+def fit_probe(nominal: BarParams, gripper_length: float, data: Any,
+              cfg: Any) -> tuple[Any, BarParams | str]:
+    """The fit of the probe's log (``identification.identify``): (the Identified, its
+    BarParams), or (None, why not). Pure computation on picklable arguments, so the node
+    runs it in a worker process: on a thread of its own process it held the GIL for
+    seconds and starved the lockstep answers (the simulator's watchdog safe-stopped)."""
+    try:
+        found = identification.identify(arm_model.build_arm(nominal, gripper_length), data,
+                                        cfg, nominal)
+        return found, found.bar_params(nominal)
+    except ValueError as exc:
+        return None, f"probe: {exc}"
+    except Exception as exc:
+        # Any other failure ends the probe too: uncaught, it would leave the regrasp held
+        # in PROBE for good.
+        return None, f"probe: {type(exc).__name__}: {exc}"

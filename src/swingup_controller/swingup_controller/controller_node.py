@@ -48,10 +48,11 @@ the deadline misses (answers that acted a period late or more) and the states sk
 
 from __future__ import annotations
 
+import concurrent.futures
 import functools
 import math
+import multiprocessing
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -62,7 +63,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from swingup_controller.algorithm import Phase, Record, RegraspGoal
+from swingup_controller.algorithm import Phase, Record, RegraspGoal, fit_probe
 from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import make_controller
 from swingup_controller.identification import ArmSample, Identified, ProbeConfig
@@ -209,6 +210,14 @@ class _Run:
     handles: list = field(default_factory=list)
 
 
+@functools.cache
+def _fit_pool() -> concurrent.futures.ProcessPoolExecutor:
+    """One worker process for the probe's fits (spawned: a fork of a process with DDS
+    threads may inherit their locks held)."""
+    return concurrent.futures.ProcessPoolExecutor(
+        max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+
+
 class ControllerNode(Node):
     """Algorithm 1 over ROS: one GripperCommand per ObjectState, regrasps as an action."""
 
@@ -222,10 +231,10 @@ class ControllerNode(Node):
                      "identification.": ProbeConfig})
         # the EKF if estimator: ekf
         self.controller = make_controller(self.bar, self.cfg, self.probe_cfg)
-        self.controller.defer_fit = True  # the fit on a worker thread (_start_fit)
+        self.controller.defer_fit = True  # the fit in a worker process (_start_fit)
         self._joints: JointState | None = None  # the latest joint sample (PROBE pairs it)
         self._pending: ObjectState | None = None  # a state waiting for its joints or the fit
-        self._fit: threading.Thread | None = None
+        self._fit: concurrent.futures.Future | None = None
         self._phase = self.controller.phase
         self._last_msg: ObjectState | None = None
         self._run: _Run | None = None
@@ -319,11 +328,25 @@ class ControllerNode(Node):
         return True
 
     def _start_fit(self) -> None:
-        """The probe's fit on a worker thread (the controller answers clamped meanwhile)."""
+        """The probe's fit in a worker process (the controller answers clamped meanwhile).
+
+        Not a thread: the fit's Python and Pinocchio calls held the GIL for seconds and
+        starved this node's lockstep answers (the simulator's watchdog safe-stopped the
+        regrasp, 0.54 s without a command, test_graph_identify under load)."""
         self.get_logger().info("probe ended: identifying the bar")
-        self._fit = threading.Thread(target=self.controller.identify_probe, name="identify",
-                                     daemon=True)
-        self._fit.start()
+        job = self.controller.fit_job()
+        if job is None:
+            return
+        controller = self.controller
+
+        def done(future: concurrent.futures.Future) -> None:
+            try:
+                controller.set_found(future.result())
+            except Exception as exc:  # the worker died: end the probe, do not hang in PROBE
+                controller.set_found((None, f"probe: {type(exc).__name__}: {exc}"))
+
+        self._fit = _fit_pool().submit(fit_probe, *job)
+        self._fit.add_done_callback(done)
 
     def _on_joints(self, msg: JointState) -> None:
         self._joints = msg
@@ -413,7 +436,7 @@ class ControllerNode(Node):
             self.cfg = read(self, ControllerConfig, "controller.")
             self.probe_cfg = read(self, ProbeConfig, "identification.")
             self.controller = make_controller(self.bar, self.cfg, self.probe_cfg)
-            self.controller.defer_fit = True  # the fit on a worker thread (_start_fit)
+            self.controller.defer_fit = True  # the fit in a worker process (_start_fit)
             self._fit = None
         goal = RegraspGoal(
             episode=request.episode, theta_goal=request.theta_goal, pitch=request.pitch,
