@@ -362,8 +362,11 @@ def test_the_idle_re_publish_runs_at_its_period() -> None:
     alternated 0.1 and 0.2 s). Here the node's timers are fired by hand, back to back."""
     from swingup_sim.simulator_node import SimulatorNode
 
+    # Not hosting the recorder (the default): the state is then published as a message,
+    # not as the CDR bytes the hosted recorder shares, and the count below reads its step.
     rclpy.init(args=["--ros-args", "--params-file", str(ROOT / "config" / "bar.yaml"),
-                     "--params-file", str(ROOT / "config" / "sim.yaml")])
+                     "--params-file", str(ROOT / "config" / "sim.yaml"),
+                     "-p", "record_in_process:=false"])
     try:
         node = SimulatorNode()
         period_ns = round(node.node_cfg.republish_period * 1e9)
