@@ -17,6 +17,13 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
+
+# Tests never assert on wall-clock time: Hypothesis' default 200 ms deadline per example
+# (and its too_slow health check) failed test_ctrl_units under load (433 ms seen).
+settings.register_profile("swingup", deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("swingup")
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts" / "lib"))  # graph.py: how the nodes are started
