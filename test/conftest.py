@@ -26,6 +26,8 @@ settings.register_profile("swingup", deadline=None,
 settings.load_profile("swingup")
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The line NodeProcess.stop writes before a hung node's stack dump (the teardown shows it).
+HUNG = "--- did not stop in time; stacks (py-spy dump --native) ---"
 sys.path.insert(0, str(ROOT / "scripts" / "lib"))  # graph.py: how the nodes are started
 from graph import die_with_parent  # noqa: E402  (scripts/lib, just put on the path)
 
@@ -107,7 +109,7 @@ class NodeProcess:
         spy = Path(sys.executable).with_name("py-spy")
         if not spy.exists():
             return
-        self._log.write("--- did not stop in time; stacks (py-spy dump --native) ---\n")
+        self._log.write(HUNG + "\n")
         self._log.flush()
         with contextlib.suppress(OSError, subprocess.TimeoutExpired):
             subprocess.run([str(spy), "dump", "--native", "--pid", str(self.proc.pid)],
@@ -142,8 +144,7 @@ def nodes(tmp_path: Path) -> Iterator[callable]:
     for node in reversed(started):
         node.stop()
         lines = node.log_path.read_text().splitlines()
-        hung = next((i for i, line in enumerate(lines) if "did not stop in time" in line),
-                    len(lines))
+        hung = lines.index(HUNG) if HUNG in lines else len(lines)
         sys.stderr.write(f"--- {node.name} log (last 30 lines, and any stack dump) ---\n")
         sys.stderr.write("\n".join(lines[max(0, hung - 30):]) + "\n")
 

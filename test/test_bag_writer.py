@@ -615,8 +615,7 @@ def chunk_counts(data: bytes, chunk: Any) -> list[int]:
     return [(b - a - 15) // 16 for a, b in zip(offsets, bounds[1:], strict=False)]
 
 
-@settings(max_examples=25, deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(fraction=st.floats(min_value=0.0, max_value=1.0))
 def test_truncated_file_keeps_every_complete_chunk(
     tmp_path_factory: pytest.TempPathFactory, chunked_bag: tuple[bytes, list], fraction: float

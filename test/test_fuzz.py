@@ -14,7 +14,7 @@ import pytest
 from conftest import ROOT, ros_env
 from graph import command
 from graph_helpers import regrasp, start_graph
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from swingup_controller.config import ControllerConfig
@@ -81,7 +81,7 @@ def assert_refused_as_expected(exc: RequestError, expected: set[Reason]) -> None
     assert exc.reason in expected, (exc.reason, str(exc))
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300)
 @given(theta_o=WILD, theta_d=WILD, gain=WILD, impact=WILD, tolerance=WILD, timeout=WILD)
 def test_requests_are_planned_or_refused_with_a_reason(theta_o, theta_d, gain, impact,
                                                        tolerance, timeout) -> None:
@@ -99,7 +99,7 @@ def test_requests_are_planned_or_refused_with_a_reason(theta_o, theta_d, gain, i
         assert math.isfinite(value)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200)
 @given(pitch=WILD)
 def test_any_pitch_is_checked_or_refused(pitch) -> None:
     theta_o, theta_d = math.radians(80.0), math.radians(-110.0)
@@ -115,7 +115,7 @@ VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**9, 10**9),
                    st.floats(allow_nan=True), st.text(max_size=8), st.lists(st.integers()))
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=400)
 @given(group=st.sampled_from([(BarParams, "bar."), (SimConfig, "sim."),
                               (ControllerConfig, "controller.")]),
        key=st.data(), value=VALUES)

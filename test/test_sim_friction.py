@@ -11,7 +11,7 @@ import math
 from typing import Any
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from swingup_core.bar import BarParams, drive_torque
@@ -127,7 +127,7 @@ def _checked_sim() -> _CheckedSimulator:
     return sim
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60)
 @given(
     theta0=finite(-math.pi, math.pi),
     pitch=finite(-math.pi, math.pi),
@@ -161,7 +161,7 @@ def test_simulated_friction_never_drives_the_bar(theta0, pitch, commands) -> Non
     assert max(spy.products) <= 0.0  # the torque that drove each substep was dissipative
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40)
 @given(
     theta0=finite(-math.pi, math.pi),
     pitch=finite(-math.pi, math.pi),
