@@ -72,6 +72,19 @@ def private_domain() -> str:
     return str(_claim_domain(salt=_private_count))
 
 
+def graph_census(node, service: str = "", topic: str = "") -> str:
+    """What ``node`` sees of the graph, for a failure message: the nodes, the servers of
+    ``service`` and the publishers of ``topic`` (a killed node's linger until its lease
+    ends, and a lingering server answers nothing)."""
+    names = sorted(n for n, _ in node.get_node_names_and_namespaces())
+    seen = [f"nodes {names}"]
+    if service:
+        seen.append(f"{node.count_services(service)} server(s) of {service}")
+    if topic:
+        seen.append(f"{node.count_publishers(topic)} publisher(s) of {topic}")
+    return "; ".join(seen)
+
+
 def ros_env(**extra: str) -> dict[str, str]:
     """The environment for a node process: this run's domain, loopback discovery."""
     env = dict(os.environ)

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import rclpy
 from bag_checks import assert_finalised
-from conftest import wait_for
+from conftest import graph_census, wait_for
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -86,7 +86,8 @@ def test_a_killed_recorder_is_noticed_and_a_restarted_one_records_again(
     sup.publish(range(50))
     recorder.stop(signal.SIGKILL)
     # Only the status publisher's liveliness can say it: nothing here calls the recorder.
-    assert wait_for(lambda: sup.bags.lost() is not None, 30), "the kill went unnoticed"
+    assert wait_for(lambda: sup.bags.lost() is not None, 30), (
+        f"the kill went unnoticed: {graph_census(sup.node, topic='/bag_recorder/status')}")
     assert "vanished" in sup.bags.lost()
     result = sup.bags.stop()
     assert not result.complete and result.path == first and "vanished" in result.text

@@ -24,7 +24,7 @@ import rclpy
 import yaml
 from bag_checks import assert_finalised
 from builtin_interfaces.msg import Time
-from conftest import ROOT, ros_env, wait_for
+from conftest import ROOT, graph_census, ros_env, wait_for
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rcl_interfaces.srv import GetParameters
@@ -94,7 +94,8 @@ class Peer:
         assert client.wait_for_service(timeout_sec=60), f"{client.srv_name} never appeared"
         future = client.call_async(request)
         self.executor.spin_until_future_complete(future, timeout_sec=60)
-        assert future.done(), f"{client.srv_name} did not answer"
+        assert future.done(), (f"{client.srv_name} did not answer: "
+                               f"{graph_census(self.node, service=client.srv_name)}")
         return future.result()
 
     def start(self, path: Path | str, floor_ns: int = 0) -> StartBag.Response:

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 import rclpy
 from bag_checks import assert_finalised, bag_metadata
-from conftest import ROOT, private_domain, ros_env
+from conftest import ROOT, graph_census, private_domain, ros_env
 from graph import Graph
 from graph_helpers import regrasp, start_graph
 from rclpy.executors import SingleThreadedExecutor
@@ -300,7 +300,8 @@ def test_recorder_killed_mid_swing(client_node, graph, watch, tmp_path: Path) ->
     assert spin_both(both, lambda: any(p.episode > before and p.phase == GripperCommand.SWING
                                        for p in watch.phases), 60), "no swing"
     process(graph, "bag_recorder").proc.send_signal(signal.SIGKILL)
-    assert spin_both(both, future.done, 60), "the supervisor never answered"
+    assert spin_both(both, future.done, 60), \
+        f"the supervisor never answered: {graph_census(client_node, topic='/bag_recorder/status')}"
     result = as_dict(future.result())
     assert result["success"], result
     assert result["recorded"] is False, result
