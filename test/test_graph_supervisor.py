@@ -233,6 +233,10 @@ def test_twenty_clients_at_once_one_is_accepted_and_nineteen_are_busy(
                            "20"], cwd=ROOT, env=ros_env(), capture_output=True, text=True,
                           timeout=300)
     results = json.loads(done.stdout.strip().splitlines()[-1])
-    assert None not in results, f"{results.count(None)} of 20 got no answer"
+    log = supervisor.processes[0].log_path.read_text()
+    assert None not in results, (
+        f"{results.count(None)} of 20 got no answer; the supervisor refused "
+        f"{log.count('refusing a regrasp request')} (lost requests if fewer than 19), and "
+        f"{log.count('reply reader(s) known')} answer(s) went before the reply path was known")
     reasons = sorted(r["reason"] for r in results)
     assert reasons == ["BUSY"] * 19 + ["NONE"], reasons

@@ -357,12 +357,23 @@ class Supervisor(Node):
         deadline = time.monotonic() + self.cfg.service_wait_wall_s
         while not self._reply_paths_complete() and time.monotonic() < deadline:
             time.sleep(0.02)
+        if not self._reply_paths_complete():
+            writers, readers = self._reply_paths()
+            self.get_logger().warn(
+                f"answering a /swingup/regrasp request after {self.cfg.service_wait_wall_s} s "
+                f"with {readers} reply reader(s) known for {writers} request writer(s): a "
+                "client not yet discovered may not receive it")
         send(response, header)
 
-    def _reply_paths_complete(self) -> bool:
+    def _reply_paths(self) -> tuple[int, int]:
+        """(request writers, reply readers) of the regrasp service known to this node."""
         writers = self.get_publishers_info_by_topic(REQUEST_TOPIC, no_mangle=True)
         readers = self.get_subscriptions_info_by_topic(REPLY_TOPIC, no_mangle=True)
-        return len(readers) >= len(writers)
+        return len(writers), len(readers)
+
+    def _reply_paths_complete(self) -> bool:
+        writers, readers = self._reply_paths()
+        return readers >= writers
 
     # ---- requests ------------------------------------------------------------------
     def _on_service(self, request: Regrasp.Request, response: Regrasp.Response):
@@ -384,6 +395,8 @@ class Supervisor(Node):
         if not self._busy.acquire(blocking=False):
             running = self._episode
             what = f" (episode {running.number})" if running else ""
+            # Logged, so that a client that got no answer can be told from a lost request.
+            self.get_logger().info(f"refusing a regrasp request: busy{what}")
             return refused(Reason.BUSY, "busy: another regrasp is running" + what +
                            "; try again when it has finished")
         try:
