@@ -169,14 +169,21 @@ def test_simulated_friction_never_drives_the_bar(theta0, pitch, commands) -> Non
 )
 def test_the_bars_energy_never_rises_on_a_still_pivot(theta0, pitch, forces) -> None:
     """Friction on, the pivot still (a = 0): eq. (12)'s energy, written out here, never
-    rises from one step to the next by more than the integrator's ripple (the
-    frictionless drift is < 1e-6 of 2 m g l over 2 s), whatever the jaws press. Each
-    force is held for 10 steps; starting from rest the bar slips where gravity beats the
-    grip, swings, and is caught or not."""
+    rises from one step to the next by more than the integrator's ripple, whatever the
+    jaws press. Each force is held for 10 steps; starting from rest the bar slips where
+    gravity beats the grip, swings, and is caught or not.
+
+    The ripple: Stoermer-Verlet conserves a modified energy, off the true one by
+    O((omega_0 h)^2) of the energy swing (at most 2 m g l), omega_0^2 = m g l / I_p the
+    small-swing frequency and h the physics substep. (omega_0 h)^2 / 4 of 2 m g l is
+    2.9e-7 of it at 0.1 ms; a free swing was seen rising 1.01e-7 (a fixed 1e-7 bound
+    failed on some Hypothesis draws). Friction that fed energy in would add far more:
+    2 nu f_N per radian slipped."""
     sim = _checked_sim()
     state = sim.reset(theta0, pitch)
     i_p = BAR.inertia_com + BAR.mass * BAR.com_offset**2
     mgl = BAR.mass * BAR.gravity * BAR.com_offset
+    ripple = 0.25 * (mgl / i_p) * sim.cfg.physics_dt**2 * 2.0 * mgl
 
     def energy(s) -> float:
         return 0.5 * i_p * s.phi_dot**2 + mgl * (math.cos(s.phi) + 1.0)
@@ -186,7 +193,7 @@ def test_the_bars_energy_never_rises_on_a_still_pivot(theta0, pitch, forces) -> 
         for _ in range(10):
             state = sim.step(0.0, f_n)
             e = energy(state)
-            assert e <= lowest + 1e-7 * 2.0 * mgl, (e - lowest, state.step)
+            assert e <= lowest + ripple, (e - lowest, ripple, state.step)
             lowest = min(lowest, e)
 
 
