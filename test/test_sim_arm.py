@@ -51,6 +51,32 @@ def test_pivot_frame_and_bar_follow_the_angle_conventions() -> None:
         assert pin.crba(model, data, q)[3, 3] == pytest.approx(BAR.pivot_inertia, rel=1e-12)
 
 
+
+@pytest.mark.parametrize("gripper_length", [0.0, 0.1, 0.25])
+def test_closed_form_pivot_jacobian_is_pinocchios(gripper_length: float) -> None:
+    """``pivot_jacobian`` (the simulator's per-substep kinematics) against Pinocchio's
+    LOCAL_WORLD_ALIGNED frame Jacobian and its time variation, at random configurations
+    and rates over the whole circle: rows x and z, the pitch row (1, 1, 1) with a zero
+    product, the out-of-plane rows zero, and the bar column zero."""
+    arm = ARM if gripper_length == 0.1 else A.build_arm(BAR, gripper_length)
+    model, data, lwa = arm.model, arm.model.createData(), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        q = rng.uniform(-math.pi, math.pi, 4)
+        v = rng.uniform(-4.0, 4.0, 4)
+        pin.computeJointJacobiansTimeVariation(model, data, q, v)
+        jac = pin.getFrameJacobian(model, data, arm.pivot_frame, lwa)
+        bias = pin.getFrameJacobianTimeVariation(model, data, arm.pivot_frame, lwa) @ v
+        *rows, bx, bz = A.pivot_jacobian(arm.geometry, *q[:3], *v[:3])
+        np.testing.assert_allclose(rows, np.r_[jac[0, :3], jac[2, :3]], rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose([bx, bz], bias[[0, 2]], rtol=0.0, atol=1e-11)
+        np.testing.assert_array_equal(jac[4, :3], [1.0, 1.0, 1.0])
+        assert abs(bias[4]) < 1e-12
+        np.testing.assert_allclose(jac[[1, 3, 5], :3], 0.0, atol=1e-12)
+        np.testing.assert_allclose(jac[:, 3], 0.0, atol=1e-12)
+    # The segment lengths are the model's: a longer gripper moves the pivot's columns.
+    assert arm.geometry.wrist_to_pivot == pytest.approx(A.WRIST_TO_TOOL0 + gripper_length)
+
 @pytest.mark.parametrize("psi_deg", [-180.0, -130.0, -45.0, 0.0, 60.0, 130.0, 180.0])
 def test_inverse_kinematics_round_trip(psi_deg: float) -> None:
     psi = math.radians(psi_deg)

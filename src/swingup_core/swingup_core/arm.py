@@ -76,6 +76,7 @@ class PlanarGeometry:
     angle1: float  # direction of the upper arm at q = 0, rad (from +z about +y)
     angle2: float  # direction of the forearm at q = 0, rad
     psi0: float  # gripper pitch at q = 0, rad
+    angle3: float  # direction from the wrist_1 axis to the pivot at q = 0, rad (= psi0 here)
 
     @property
     def reach(self) -> tuple[float, float]:
@@ -177,7 +178,43 @@ def _geometry(data: pin.Data, joints: list[int], pivot: np.ndarray, psi0: float)
         angle1=_direction(upper[0], upper[2]),
         angle2=_direction(fore[0], fore[2]),
         psi0=psi0,
+        angle3=_direction(pivot[0] - w[0], pivot[2] - w[2]),
     )
+
+
+def pivot_jacobian(
+    geo: PlanarGeometry, q0: float, q1: float, q2: float, v0: float, v1: float, v2: float
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """The pivot's planar Jacobian and its velocity product, in closed form from floats.
+
+    The x and z rows of Pinocchio's ``getFrameJacobian`` of the pivot frame
+    (LOCAL_WORLD_ALIGNED) for the arm joints (q0, q1, q2), and the x and z parts of
+    ``getFrameJacobianTimeVariation(...) @ v``: the pivot's classical acceleration at zero
+    joint acceleration. The pitch row is (1, 1, 1) and its product 0 (all three axes are
+    world +y, :func:`build_arm` checks it). In the x-z plane the pivot is
+    ``shoulder + sum_k L_k (sin t_k, cos t_k)`` over the upper arm, the forearm and the
+    wrist-to-pivot segment (lengths and angles at q = 0 read off the model, ``geo``), with
+    ``t_k`` the cumulative joint angle plus the segment's direction at q = 0, so column j of
+    J is the sum over the segments k >= j of ``L_k (cos t_k, -sin t_k)`` and the product is
+    ``-sum_k L_k (sin t_k, cos t_k) w_k^2`` (w_k the cumulative joint rate). The bar joint
+    does not move the pivot. Six trigonometric calls instead of three Pinocchio calls:
+    the simulator evaluates it every physics substep; the tests check it against Pinocchio.
+
+    Returns (jx0, jx1, jx2, jz0, jz1, jz2, bx, bz).
+    """
+    t1 = geo.angle1 + q0
+    t2 = geo.angle2 + q0 + q1
+    t3 = geo.angle3 + q0 + q1 + q2
+    l1, l2, l3 = geo.link1, geo.link2, geo.wrist_to_pivot
+    c1, s1 = l1 * math.cos(t1), l1 * math.sin(t1)
+    c2, s2 = l2 * math.cos(t2), l2 * math.sin(t2)
+    c3, s3 = l3 * math.cos(t3), l3 * math.sin(t3)
+    w1 = v0 * v0
+    w2 = (v0 + v1) * (v0 + v1)
+    w3 = (v0 + v1 + v2) * (v0 + v1 + v2)
+    c23, s23 = c2 + c3, s2 + s3
+    return (c1 + c23, c23, c3, -s1 - s23, -s23, -s3,
+            -(s1 * w1 + s2 * w2 + s3 * w3), -(c1 * w1 + c2 * w2 + c3 * w3))
 
 
 def wrist_point(geo: PlanarGeometry, pivot_xz: tuple[float, float], psi: float) -> np.ndarray:
