@@ -251,3 +251,70 @@ def test_inputs_are_checked_and_clipped() -> None:
     assert sim.step(0.0, 1e6).normal_force == sim.cfg.max_normal_force
     with pytest.raises(ValueError, match="finite"):
         sim.reset(math.inf, PITCH)
+
+
+class _AbaRecorder:
+    """Stands in for ``pinocchio`` inside simulator.py: at each forward-dynamics call it
+    records ABA's accelerations, the commanded ones of that substep (``Simulator._qdd``, the
+    RNEA input) and whether a torque was at its limit."""
+
+    def __init__(self, real, sim: Simulator) -> None:
+        self._real, self._sim = real, sim
+        self.calls: list[tuple[np.ndarray, np.ndarray, bool]] = []
+
+    def __getattr__(self, name: str):
+        return getattr(self._real, name)
+
+    def aba(self, model, data, q, v, tau):
+        qdd = self._real.aba(model, data, q, v, tau)
+        limit = np.asarray(self._sim._tmax)
+        saturated = bool(np.any(np.abs(tau[:3]) >= limit))
+        self.calls.append((qdd.copy(), self._sim._qdd.copy(), saturated))
+        return qdd
+
+
+def _saturating_run(sim: Simulator) -> list[tuple]:
+    """The UR5 with its limits and the lag gripper (the defaults): 0.1 s of a 100 m/s^2,
+    20 Hz shake of the pivot, which saturates the shoulder and the elbow on part of it
+    (short of the velocity limits), then 0.1 s still, twice, under grips that let the bar
+    slip and clamp it again; the published state of every step."""
+    sim.reset(math.radians(80.0), PITCH)
+    states = []
+    for k in range(400):  # 0.4 s
+        a = 100.0 * math.cos(2.0 * math.pi * k / 50.0) if (k // 100) % 2 == 0 else 0.0
+        f_n = (100.0, 0.3, 2.0, 100.0)[(k // 50) % 4]
+        state = sim.step(a, f_n)
+        assert sim.fault is None
+        states.append((state.theta, state.theta_dot, state.pivot_position,
+                       state.pivot_velocity, *state.joint_positions, *state.joint_velocities,
+                       *state.joint_efforts, state.friction_torque, state.contact))
+    return states
+
+
+def test_skipping_aba_where_nothing_saturates_is_exact(monkeypatch) -> None:
+    """The computed-torque plant: where no torque saturates, ABA of RNEA's torques returns
+    the commanded accelerations (module doc, "Forward dynamics"), so the simulator skips it
+    there. Both paths on the same run: with ``always_aba`` every substep's ABA agrees with
+    the commanded accelerations to 1e-9 (relative) wherever nothing saturated, and the
+    default simulator (ABA only where a torque saturated) publishes the same states."""
+    from swingup_sim import simulator
+
+    checked = Simulator(BAR, SimConfig(), always_aba=True)
+    spy = _AbaRecorder(simulator.pin, checked)
+    monkeypatch.setattr(simulator, "pin", spy)
+    reference = _saturating_run(checked)
+    monkeypatch.undo()
+    free = [(aba, qdd) for aba, qdd, saturated in spy.calls if not saturated]
+    assert len(spy.calls) == 400 * checked.cfg.substeps
+    assert 0 < len(free) < len(spy.calls)  # both kinds of substep occur in this run
+    worst = max(float(np.max(np.abs(aba - qdd) / np.maximum(1.0, np.abs(qdd))))
+                for aba, qdd in free)
+    print(f"{len(spy.calls) - len(free)} saturated substeps of {len(spy.calls)}; "
+          f"ABA vs commanded accelerations elsewhere: {worst:.1e} (relative)")
+    assert worst < 1e-9
+    skipping = _saturating_run(Simulator(BAR, SimConfig()))
+    contacts = {row[-1] for row in reference}
+    assert {Contact.SLIP, Contact.CLAMPED} <= contacts  # slip and grip both exercised
+    for ref, new in zip(reference, skipping, strict=True):
+        assert new[-1] == ref[-1]
+        np.testing.assert_allclose(new[:-1], ref[:-1], rtol=1e-9, atol=1e-9)

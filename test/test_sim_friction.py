@@ -121,8 +121,11 @@ class _AbaSpy:
 
 
 @functools.cache
-def _checked_sim() -> _CheckedSimulator:
-    sim = _CheckedSimulator(BAR, SimConfig(gripper="ideal"))
+def _checked_sim(always_aba: bool = False) -> _CheckedSimulator:
+    """``always_aba``: ABA in every substep, so that :class:`_AbaSpy` sees each substep's
+    forward dynamics (by default the simulator skips it where nothing saturates, with the
+    same result, test_sim_dynamics.py)."""
+    sim = _CheckedSimulator(BAR, SimConfig(gripper="ideal"), always_aba=always_aba)
     sim.substep_products = []
     return sim
 
@@ -138,7 +141,7 @@ def _checked_sim() -> _CheckedSimulator:
     ),
 )
 def test_simulated_friction_never_drives_the_bar(theta0, pitch, commands) -> None:
-    sim = _checked_sim()
+    sim = _checked_sim(always_aba=True)
     sim.substep_products.clear()
     sim.reset(theta0, pitch)
     spy = _AbaSpy(simulator.pin)

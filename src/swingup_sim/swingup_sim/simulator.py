@@ -14,6 +14,20 @@ friction torque, the joint torques come from RNEA on the full model with that ac
 and ABA with those torques (and the friction torque on the bar joint) is the forward
 dynamics that is integrated.
 
+Forward dynamics, and where the substep departs from the text above for speed (same
+physics, measured: issue 14). Where no arm torque saturates, ABA of RNEA's torques is the
+inverse of RNEA (both evaluate ``M(q) qdd + h(q, qd) = tau`` of the same model), so it
+returns the commanded accelerations up to round-off; the substep then integrates those
+directly and calls ``pin.aba`` only in a substep whose torques were clipped (below), where
+the motion differs from the command. ``Simulator(..., always_aba=True)`` evaluates ABA in
+every substep; test_sim_dynamics runs both on the same saturating run: ABA agrees with the
+commanded accelerations to 1e-13 relative where nothing saturated, and the two
+simulators' states to 1e-9. The pivot's Jacobian and ``Jdot qd`` (rows x, z, pitch) are
+:func:`swingup_core.arm.pivot_jacobian`, closed form for the three parallel axes from the
+model's link lengths (test_sim_arm checks it against Pinocchio's frame Jacobian and its
+time variation), and the position update ``pin.integrate`` is ``q + dq`` when every joint
+is 1-DoF with nq == nv (revolute, checked at construction; otherwise ``pin.integrate``).
+
 Arm limits (``limits``). ``urdf`` (the default), the UR5 as the real robot enforces its
 URDF limits: the three arm torques are clipped to ``torque_limit_scale`` x the URDF
 ``effortLimit`` before ABA (1.0 = the UR5's; 0 = no torque limit), so a demand beyond the
@@ -115,7 +129,6 @@ from swingup_core.plant import PlantState
 from swingup_sim.gripper import MODES as GRIPPER_MODES
 from swingup_sim.gripper import Gripper
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Velocity (m/s, rad/s) below which the arm and the bar count as at rest.
 REST_SPEED = 1e-6
 #: ``SimConfig.limits`` values: the UR5's URDF limits enforced, or the paper's ideal arm.
@@ -329,12 +342,18 @@ class Simulator:
     """The arm + bar; ``reset`` then ``step`` once per control period (see module doc)."""
 
     def __init__(self, bar: BarParams, cfg: SimConfig | None = None,
-                 first_episode: int = 1) -> None:
-        """``first_episode``: the number the first :meth:`reset` gives its episode."""
+                 first_episode: int = 1, always_aba: bool = False) -> None:
+        """``first_episode``: the number the first :meth:`reset` gives its episode.
+
+        ``always_aba``: evaluate the forward dynamics (``pin.aba``) in every substep, also
+        where nothing saturates and it would return the commanded accelerations (module
+        doc, "Forward dynamics"); the tests run both paths to show they agree.
+        """
         self.bar = bar
         self.cfg = cfg if cfg is not None else SimConfig()
         self.arm = arm_model.build_arm(bar, self.cfg.gripper_length)
         self._model = self.arm.model
+        self._aba_always = always_aba
         self._data = self._model.createData()
         self._qdd = np.zeros(self._model.nv)  # reused RNEA input
         self._dq = np.zeros(self._model.nv)  # reused integration increment
@@ -359,6 +378,10 @@ class Simulator:
         # The grip carries m (a_COM - g) (physical) or the paper's eq. (10) m a_COM.
         self._g_reaction = bar.gravity if cfg.physical_reaction else 0.0
         self._fid = self.arm.pivot_frame
+        self._geo, self._jacobian = self.arm.geometry, arm_model.pivot_jacobian
+        # Every joint 1-DoF with nq == nv (revolute here): pin.integrate is then q + dq.
+        model = self._model
+        self._additive = all(model.nqs[j] == model.nvs[j] == 1 for j in range(1, model.njoints))
         self._substeps = cfg.substeps
         self._gripper = cfg.make_gripper()
         self._capacity = linear_capacity(1.0, bar.mu)  # per N of normal force, eq. (11)
@@ -524,40 +547,35 @@ class Simulator:
         """One physics substep: computed-torque arm, friction, RNEA, ABA, leapfrog.
 
         Written for speed (it is the inner loop): Python floats instead of small numpy
-        arrays, one call per Pinocchio quantity, preallocated numpy inputs. True when a
+        arrays, the pivot kinematics in closed form, one RNEA, ABA only where a torque
+        saturates (module doc, "Forward dynamics"), preallocated numpy inputs. True when a
         joint passed its velocity limit in it (the protective stop has begun).
         """
-        model, data, q, v = self._model, self._data, self._q, self._v
-        fid, h = self._fid, self._h
-        pin.computeJointJacobiansTimeVariation(model, data, q, v)
-        jx, _, jz, _, jp, _ = pin.getFrameJacobian(model, data, fid, _LWA).tolist()
-        dx, _, dz, _, dp, _ = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA).dot(
-            v
-        ).tolist()
+        model, data, q, v, h = self._model, self._data, self._q, self._v, self._h
         v0, v1, v2, vb = v.tolist()
         q0, q1, q2, qb = q.tolist()
-        vx = jx[0] * v0 + jx[1] * v1 + jx[2] * v2
-        vz = jz[0] * v0 + jz[1] * v1 + jz[2] * v2
+        # Rows x and z of the pivot Jacobian J and of Jdot qd (the pitch row is (1, 1, 1),
+        # its product 0), as Pinocchio's LOCAL_WORLD_ALIGNED frame Jacobian gives them.
+        a, b, c, d, e, f, dx, dz = self._jacobian(self._geo, q0, q1, q2, v0, v1, v2)
+        vx = a * v0 + b * v1 + c * v2
+        vz = d * v0 + e * v1 + f * v2
         wp = v0 + v1 + v2
         psi = self._psi_offset + q0 + q1 + q2
         # The shoulder column of J_lin is y x (p - shoulder): the pivot height comes for free.
-        pz = self._sz + jx[0]
+        pz = self._sz + a
         if self._safe:
-            a_cmd = self._brake_acceleration(self._sx - jz[0], vx)
+            a_cmd = self._brake_acceleration(self._sx - d, vx)
         kpz, kdz, kpp, kdp = self._gains
         az = kpz * (self._z_ref - pz) - kdz * vz
         ap = kpp * (self._psi_ref - psi) - kdp * wp
         # J qdd_arm = xdd_des - Jdot qd (rows x, z, pitch), by Cramer's rule in floats: one
         # 3x3 system is cheaper than through numpy; det != 0 inside the workspace margin.
-        a, b, c = jx[0], jx[1], jx[2]
-        d, e, f = jz[0], jz[1], jz[2]
-        g, hh, i = jp[0], jp[1], jp[2]
-        r0, r1, r2 = a_cmd - dx, az - dz, ap - dp
-        c00, c01, c02 = e * i - f * hh, f * g - d * i, d * hh - e * g
+        r0, r1, r2 = a_cmd - dx, az - dz, ap
+        c00, c01, c02 = e - f, f - d, d - e
         inv = 1.0 / (a * c00 + b * c01 + c * c02)
-        qa0 = (c00 * r0 + (c * hh - b * i) * r1 + (b * f - c * e) * r2) * inv
-        qa1 = (c01 * r0 + (a * i - c * g) * r1 + (c * d - a * f) * r2) * inv
-        qa2 = (c02 * r0 + (b * g - a * hh) * r1 + (a * e - b * d) * r2) * inv
+        qa0 = (c00 * r0 + (c - b) * r1 + (b * f - c * e) * r2) * inv
+        qa1 = (c01 * r0 + (a - c) * r1 + (c * d - a * f) * r2) * inv
+        qa2 = (c02 * r0 + (b - a) * r1 + (a * e - b * d) * r2) * inv
         # Bar row (module doc): drive torque at the realised pivot motion, then friction.
         phi = psi + qb
         s, c = math.sin(phi), math.cos(phi)
@@ -574,15 +592,22 @@ class Simulator:
         qdd = self._qdd
         qdd[0], qdd[1], qdd[2], qdd[3] = qa0, qa1, qa2, qdd_b
         tau = pin.rnea(model, data, q, v, qdd)
-        tau[3] = tau_f
         t0, t1, t2, _ = tau.tolist()
         lim = self._tmax
         if lim is not None and (abs(t0) > lim[0] or abs(t1) > lim[1] or abs(t2) > lim[2]):
-            # Saturated actuators: ABA below integrates what the motors can give.
+            # Saturated actuators: ABA integrates what the motors can give.
             t0 = tau[0] = max(-lim[0], min(lim[0], t0))
             t1 = tau[1] = max(-lim[1], min(lim[1], t1))
             t2 = tau[2] = max(-lim[2], min(lim[2], t2))
-        a0, a1, a2, ab = pin.aba(model, data, q, v, tau).tolist()
+            tau[3] = tau_f
+            a0, a1, a2, ab = pin.aba(model, data, q, v, tau).tolist()
+        elif self._aba_always:
+            tau[3] = tau_f
+            a0, a1, a2, ab = pin.aba(model, data, q, v, tau).tolist()
+        else:
+            # Nothing saturates: ABA of RNEA's torques would return qdd itself, up to
+            # round-off (module doc, "Forward dynamics"), so it is skipped.
+            a0, a1, a2, ab = qa0, qa1, qa2, qdd_b
         if contact != Contact.SLIP:
             vb_new = 0.0  # held: no relative motion (ABA leaves only round-off here)
         else:
@@ -594,8 +619,11 @@ class Simulator:
                                                       ip, h)
         n0, n1, n2 = v0 + a0 * h, v1 + a1 * h, v2 + a2 * h
         v[0], v[1], v[2], v[3] = n0, n1, n2, vb_new
-        np.multiply(v, h, out=self._dq)
-        self._q = pin.integrate(model, q, self._dq)
+        if self._additive:  # revolute joints: pin.integrate is q + dq (checked at build)
+            q[0], q[1], q[2], q[3] = q0 + n0 * h, q1 + n1 * h, q2 + n2 * h, qb + vb_new * h
+        else:
+            np.multiply(v, h, out=self._dq)
+            self._q = pin.integrate(model, q, self._dq)
         # Eqs. (9)-(10): COM acceleration with the full pivot acceleration, grip reaction.
         phid, phidd, l = wp + vb, ap + qdd_b, self._l
         fx = a_cmd + l * (c * phidd - s * phid * phid)
@@ -666,12 +694,15 @@ class Simulator:
 
     def _snapshot(self, vx_start: float, slip: bool) -> SimState:
         """The published state, at synchronised positions (the leapfrog's are dt/2 ahead)."""
-        model, data, fid, v = self._model, self._data, self._fid, self._v
-        q = pin.integrate(model, self._q, -0.5 * self._h * v)
-        jac = pin.computeFrameJacobian(model, data, q, fid, _LWA)
-        px, pz = self._sx - float(jac[2, 0]), self._sz + float(jac[0, 0])  # see _substep
-        qs, vs = q.tolist(), v.tolist()
-        vx = float(jac[0].dot(v))
+        v, back = self._v, -0.5 * self._h
+        if self._additive:  # as in _substep
+            qs = [x + back * w for x, w in zip(self._q.tolist(), v.tolist(), strict=True)]
+        else:
+            qs = pin.integrate(self._model, self._q, back * v).tolist()
+        vs = v.tolist()
+        jx0, jx1, jx2, jz0, *_ = self._jacobian(self._geo, *qs[:3], *vs[:3])
+        px, pz = self._sx - jz0, self._sz + jx0  # see _substep
+        vx = jx0 * vs[0] + jx1 * vs[1] + jx2 * vs[2]
         psi = self._psi_offset + qs[0] + qs[1] + qs[2]
         psi_dot = vs[0] + vs[1] + vs[2]
         theta, theta_dot = qs[3], vs[3]
