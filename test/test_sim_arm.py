@@ -67,7 +67,7 @@ def test_closed_form_pivot_jacobian_is_pinocchios(gripper_length: float) -> None
         pin.computeJointJacobiansTimeVariation(model, data, q, v)
         jac = pin.getFrameJacobian(model, data, arm.pivot_frame, lwa)
         bias = pin.getFrameJacobianTimeVariation(model, data, arm.pivot_frame, lwa) @ v
-        *rows, bx, bz = A.pivot_jacobian(arm.geometry, *q[:3], *v[:3])
+        *rows, bx, bz = A.pivot_jacobian(arm.geometry.chain, *q[:3], *v[:3])
         np.testing.assert_allclose(rows, np.r_[jac[0, :3], jac[2, :3]], rtol=0.0, atol=1e-12)
         np.testing.assert_allclose([bx, bz], bias[[0, 2]], rtol=0.0, atol=1e-11)
         np.testing.assert_array_equal(jac[4, :3], [1.0, 1.0, 1.0])

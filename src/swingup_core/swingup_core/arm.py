@@ -79,6 +79,13 @@ class PlanarGeometry:
     angle3: float  # direction from the wrist_1 axis to the pivot at q = 0, rad (= psi0 here)
 
     @property
+    def chain(self) -> tuple[float, float, float, float, float, float]:
+        """(angle1, angle2, angle3, link1, link2, wrist_to_pivot): the three segments from
+        the shoulder to the pivot, as :func:`pivot_jacobian` takes them."""
+        return (self.angle1, self.angle2, self.angle3, self.link1, self.link2,
+                self.wrist_to_pivot)
+
+    @property
     def reach(self) -> tuple[float, float]:
         """(r_min, r_max): the wrist's distance range from the shoulder, both singular."""
         return abs(self.link1 - self.link2), self.link1 + self.link2
@@ -183,7 +190,7 @@ def _geometry(data: pin.Data, joints: list[int], pivot: np.ndarray, psi0: float)
 
 
 def pivot_jacobian(
-    geo: PlanarGeometry, q0: float, q1: float, q2: float, v0: float, v1: float, v2: float
+    chain: tuple[float, ...], q0: float, q1: float, q2: float, v0: float, v1: float, v2: float
 ) -> tuple[float, float, float, float, float, float, float, float]:
     """The pivot's planar Jacobian and its velocity product, in closed form from floats.
 
@@ -193,19 +200,21 @@ def pivot_jacobian(
     joint acceleration. The pitch row is (1, 1, 1) and its product 0 (all three axes are
     world +y, :func:`build_arm` checks it). In the x-z plane the pivot is
     ``shoulder + sum_k L_k (sin t_k, cos t_k)`` over the upper arm, the forearm and the
-    wrist-to-pivot segment (lengths and angles at q = 0 read off the model, ``geo``), with
-    ``t_k`` the cumulative joint angle plus the segment's direction at q = 0, so column j of
-    J is the sum over the segments k >= j of ``L_k (cos t_k, -sin t_k)`` and the product is
-    ``-sum_k L_k (sin t_k, cos t_k) w_k^2`` (w_k the cumulative joint rate). The bar joint
-    does not move the pivot. Six trigonometric calls instead of three Pinocchio calls:
-    the simulator evaluates it every physics substep; the tests check it against Pinocchio.
+    wrist-to-pivot segment, ``t_k`` the cumulative joint angle plus the segment's direction
+    at q = 0 (directions and lengths read off the model: ``chain`` is
+    :attr:`PlanarGeometry.chain`). So column j of J is the sum over the segments k >= j of
+    ``L_k (cos t_k, -sin t_k)`` and the product is ``-sum_k L_k (sin t_k, cos t_k) w_k^2``
+    (w_k the cumulative joint rate); the bar joint does not move the pivot. Six
+    trigonometric calls instead of three Pinocchio calls: the simulator evaluates it every
+    physics substep (hence a plain tuple, not the dataclass's attributes); the tests check
+    it against Pinocchio.
 
     Returns (jx0, jx1, jx2, jz0, jz1, jz2, bx, bz).
     """
-    t1 = geo.angle1 + q0
-    t2 = geo.angle2 + q0 + q1
-    t3 = geo.angle3 + q0 + q1 + q2
-    l1, l2, l3 = geo.link1, geo.link2, geo.wrist_to_pivot
+    a1, a2, a3, l1, l2, l3 = chain
+    t1 = a1 + q0
+    t2 = a2 + q0 + q1
+    t3 = a3 + q0 + q1 + q2
     c1, s1 = l1 * math.cos(t1), l1 * math.sin(t1)
     c2, s2 = l2 * math.cos(t2), l2 * math.sin(t2)
     c3, s3 = l3 * math.cos(t3), l3 * math.sin(t3)

@@ -378,7 +378,7 @@ class Simulator:
         # The grip carries m (a_COM - g) (physical) or the paper's eq. (10) m a_COM.
         self._g_reaction = bar.gravity if cfg.physical_reaction else 0.0
         self._fid = self.arm.pivot_frame
-        self._geo, self._jacobian = self.arm.geometry, arm_model.pivot_jacobian
+        self._chain, self._jacobian = self.arm.geometry.chain, arm_model.pivot_jacobian
         # Every joint 1-DoF with nq == nv (revolute here): pin.integrate is then q + dq.
         model = self._model
         self._additive = all(model.nqs[j] == model.nvs[j] == 1 for j in range(1, model.njoints))
@@ -556,7 +556,7 @@ class Simulator:
         q0, q1, q2, qb = q.tolist()
         # Rows x and z of the pivot Jacobian J and of Jdot qd (the pitch row is (1, 1, 1),
         # its product 0), as Pinocchio's LOCAL_WORLD_ALIGNED frame Jacobian gives them.
-        a, b, c, d, e, f, dx, dz = self._jacobian(self._geo, q0, q1, q2, v0, v1, v2)
+        a, b, c, d, e, f, dx, dz = self._jacobian(self._chain, q0, q1, q2, v0, v1, v2)
         vx = a * v0 + b * v1 + c * v2
         vz = d * v0 + e * v1 + f * v2
         wp = v0 + v1 + v2
@@ -700,7 +700,7 @@ class Simulator:
         else:
             qs = pin.integrate(self._model, self._q, back * v).tolist()
         vs = v.tolist()
-        jx0, jx1, jx2, jz0, *_ = self._jacobian(self._geo, *qs[:3], *vs[:3])
+        jx0, jx1, jx2, jz0, *_ = self._jacobian(self._chain, *qs[:3], *vs[:3])
         px, pz = self._sx - jz0, self._sz + jx0  # see _substep
         vx = jx0 * vs[0] + jx1 * vs[1] + jx2 * vs[2]
         psi = self._psi_offset + qs[0] + qs[1] + qs[2]
