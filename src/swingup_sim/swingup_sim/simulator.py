@@ -129,6 +129,9 @@ from swingup_core.plant import PlantState
 from swingup_sim.gripper import MODES as GRIPPER_MODES
 from swingup_sim.gripper import Gripper
 
+#: Contact.SLIP as a module constant for the substep: an Enum member lookup costs about
+#: 0.35 us on Python 3.11 (its members are descriptors), twice per substep.
+_SLIP = Contact.SLIP
 #: Velocity (m/s, rad/s) below which the arm and the bar count as at rest.
 REST_SPEED = 1e-6
 #: ``SimConfig.limits`` values: the UR5's URDF limits enforced, or the paper's ideal arm.
@@ -583,7 +586,7 @@ class Simulator:
         tau_t = self._ml * (s * (self._g + az) - c * a_cmd) - ip * ap
         fric = self._fric
         if vb > fric[2] or vb < -fric[2]:  # outside the band: joint_friction's eq. (5) branch
-            tau_f, contact = kinetic_torque(fric[0], fn, vb), Contact.SLIP
+            tau_f, contact = kinetic_torque(fric[0], fn, vb), _SLIP
         else:
             tau_f, contact, vb_used = joint_friction(vb, tau_t, fn, *fric)
             if vb_used != vb:
@@ -608,7 +611,7 @@ class Simulator:
             # Nothing saturates: ABA of RNEA's torques would return qdd itself, up to
             # round-off (module doc, "Forward dynamics"), so it is skipped.
             a0, a1, a2, ab = qa0, qa1, qa2, qdd_b
-        if contact != Contact.SLIP:
+        if contact is not _SLIP:
             vb_new = 0.0  # held: no relative motion (ABA leaves only round-off here)
         else:
             vb_new = vb + ab * h
