@@ -13,11 +13,14 @@ through the project's launcher, ``scripts/lib/graph.py`` (and take their domain 
    every plan under 1 s.
 
 1. ``lib``: the library closed loop (Simulator + RegraspController, no ROS) of the paper's
-   first case (80 -> -110 deg at pitch 130 deg, friction on, physics as configured): wall
-   seconds per simulated second, and its ratio to the bare Pinocchio calls of the same
-   number of substeps (the joint Jacobians with their time variation, the frame Jacobian
-   and its time variation, RNEA, ABA), timed in a tight loop on the same model and on the
-   states of that very regrasp. Goal: within 3x.
+   first case (80 -> -110 deg at pitch 130 deg, friction on, physics as configured): CPU
+   seconds of this process per simulated second, and its ratio to the bare Pinocchio
+   calls of the same number of substeps (the joint Jacobians with their time variation,
+   the frame Jacobian and its time variation, RNEA, ABA), timed in a tight loop on the
+   same model and on the states of that very regrasp. Goal: within 2.5x (issue 14). CPU
+   time (``time.process_time``), not wall time: both sides are one thread of this
+   process, and on a shared machine the wall clock also counts the other tenants' turns
+   (rounds of the same regrasp ranged 1.4-30 s wall at load 3-6).
 2. ``ros``: the node graph in lockstep at 1 kHz (simulator, controller, supervisor, and the
    bag recorder or not), one regrasp at a time through ``/swingup/regrasp``: the real-time
    factor from IMPACT to DONE (wall times: the DDS source stamps of the controller's phase
@@ -231,20 +234,20 @@ def bench_library(rounds: int) -> dict[str, Any]:
     zeros = np.zeros(model.nv)
 
     def bare() -> float:
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for q, v in states:
             pin.computeJointJacobiansTimeVariation(model, data, q, v)
             pin.getFrameJacobian(model, data, fid, lwa)
             pin.getFrameJacobianTimeVariation(model, data, fid, lwa)
             pin.rnea(model, data, q, v, zeros)
             pin.aba(model, data, q, v, zeros)
-        return time.perf_counter() - t0
+        return time.process_time() - t0
 
     runner = _headless_runner()
 
     def loop() -> float:
         """One regrasp: ``headless.run_regrasp`` (plan cached) if present, else ours."""
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         if runner is not None:
             row = runner(*(D(x) for x in PAPER_CASE))
             if row["outcome"] != "success" or abs(row["sim_time_s"] - sim_seconds) > 1e-9:
@@ -252,21 +255,21 @@ def bench_library(rounds: int) -> dict[str, Any]:
                                    f"{row['sim_time_s']} s (ours {sim_seconds} s)")
         else:
             closed_loop(sim, bar, cfg, regrasp)
-        return time.perf_counter() - t0
+        return time.process_time() - t0
 
     loop()  # warm (the headless plan cache)
     loops, bares = [], []
     for i in range(rounds):
         loops.append(loop())
         bares.append(bare())
-        progress(f"lib round {i + 1}/{rounds}: regrasp {loops[-1] * 1e3:.1f} ms wall for "
+        progress(f"lib round {i + 1}/{rounds}: regrasp {loops[-1] * 1e3:.1f} ms CPU for "
                  f"{sim_seconds:.3f} s sim ({n} substeps), bare Pinocchio calls "
                  f"{bares[-1] * 1e3:.1f} ms")
     t_plan = min(_timed(lambda: make_plan(*PAPER_CASE)) for _ in range(3))
     best_loop, best_bare = min(loops), min(bares)
     out = {
-        "lib_wall_per_sim_s": best_loop / sim_seconds,
-        "lib_bare_pinocchio_wall_per_sim_s": best_bare / sim_seconds,
+        "lib_cpu_per_sim_s": best_loop / sim_seconds,
+        "lib_bare_pinocchio_cpu_per_sim_s": best_bare / sim_seconds,
         "lib_ratio_to_bare_pinocchio": best_loop / best_bare,
         "lib_us_per_substep": best_loop / n * 1e6,
         "lib_bare_us_per_substep": best_bare / n * 1e6,
@@ -987,7 +990,7 @@ TABLE = [
     ("plan_auto_pitch_max_ms", "  max ms", "{:.0f}"),
     ("plan_pitch130_median_ms", "plan a request, pitch 130 deg, median ms", "{:.0f}"),
     ("plan_pitch130_max_ms", "  max ms", "{:.0f}"),
-    ("lib_wall_per_sim_s", "library regrasp, wall s per sim s", "{:.3f}"),
+    ("lib_cpu_per_sim_s", "library regrasp, CPU s per sim s", "{:.3f}"),
     ("lib_ratio_to_bare_pinocchio", "  / bare Pinocchio calls (ABA, RNEA, J, Jdot)", "{:.2f}x"),
     ("ros_rtf_recorder_on", "ROS lockstep RTF, recorder on", "{:.2f}"),
     ("ros_rtf_recorder_off", "ROS lockstep RTF, recorder off", "{:.2f}"),
