@@ -173,7 +173,9 @@ def _betas(bar: BarParams) -> np.ndarray:
 
 def test_the_swing_fits_recover_a_known_bar_exactly() -> None:
     data = _swing_data(OFF, 0.0, 0)
-    assert ident.fit_swing_windows(data, CFG, OFF).x == pytest.approx(_betas(OFF), rel=2e-3)
+    # The windows start at the breakaway, the bar already moving (0.1 deg off its clamp),
+    # not at its release from rest: 2.6e-3 here. This fit only starts the output-error one.
+    assert ident.fit_swing_windows(data, CFG, OFF).x == pytest.approx(_betas(OFF), rel=4e-3)
     fit = ident.fit_swing(data, CFG, OFF, substeps=20)
     assert fit.x == pytest.approx(_betas(OFF), rel=2e-4)
     assert fit.rms < 1e-4
@@ -244,6 +246,34 @@ def test_identify_combines_the_parts_into_the_bar() -> None:
                                     "com_offset", "com_offset_sigma", "nu", "nu_sigma"}
 
 
+@pytest.mark.parametrize("nu_scale", [0.5, 2.0])
+def test_the_swing_fit_recovers_a_bar_with_half_or_twice_bar_yamls_nu(nu_scale) -> None:
+    """Issue 13's nu x0.5 and nu x2 bars (gamma moving with nu), bar.yaml's nu as the
+    nominal: the output-error fit's known answer does not depend on the nominal nu."""
+    true = dataclasses.replace(NOMINAL, nu=NOMINAL.nu * nu_scale,
+                               gamma=NOMINAL.gamma * nu_scale)
+    data = _swing_data(true, 0.0, 0)
+    fit = ident.fit_swing(data, CFG, NOMINAL, substeps=20)
+    assert fit.x == pytest.approx(_betas(true), rel=1e-3)
+
+
+def test_a_fit_that_is_not_a_bar_is_refused_with_its_reason() -> None:
+    """The swing of a bar with l = 5 cm, the clamped efforts of one with l = 8 cm: I =
+    I_p - (m l)^2 / m comes out negative, and identify refuses it (never used), naming it."""
+    short = dataclasses.replace(OFF, com_offset=0.05)
+    swing = _swing_data(short, 0.0, 0)
+    q, v, _, tau = _clamped_samples(OFF, THETA0, n=200)
+    pad = np.zeros((swing.t.size - 200, 3))
+    data = dataclasses.replace(swing, q=np.vstack([q, pad]), v=np.vstack([v, pad]),
+                               tau=np.vstack([tau, pad]))
+    with pytest.raises(ValueError, match=r"not a physical bar \(I = -"):
+        ident.identify(arm_model.build_arm(NOMINAL), data, CFG, NOMINAL)
+    for bad in ([1.0, 1.0, 1.0, 0.0, 1.0], [1.0, 1.0, math.nan, 1.0, 1.0]):
+        with pytest.raises(ValueError, match="not used"):
+            ident.physical(np.array(bad))
+    ident.physical(np.array([1.0, 1e-6, 0.1, 1e-3, 0.02, -1.0]))  # the clamp angle's sign free
+
+
 # --------------------------------------------------------------- the probe's rules
 
 
@@ -257,15 +287,18 @@ def test_the_probe_refuses_what_it_cannot_do() -> None:
 def test_a_bar_that_would_not_swing_gets_a_kick_that_leaves_the_pivot_at_rest() -> None:
     assert not ident.needs_kick(CFG, NOMINAL, THETA0 + PITCH)
     assert ident.needs_kick(CFG, NOMINAL, math.pi + 0.05)  # nearly hanging
-    assert ident.needs_kick(CFG, NOMINAL, 0.1)  # near upright: the jaws hold it
+    # Near upright the jaws hold it at first: the grip's ramp, not a kick, releases it.
+    assert not ident.needs_kick(CFG, NOMINAL, 0.1)
     pulse = ident.kick(CFG, DT, 0.1)
     assert pulse.sum() == pytest.approx(0.0, abs=1e-12)  # the pivot ends at rest
     # Leaning to +phi near upright, gravity turns it to +phi: the first pulse must too,
     # torque -m a l cos phi > 0, so a < 0.
     assert pulse[0] < 0.0 and ident.kick(CFG, DT, -0.1)[0] > 0.0
-    time_s, travel = ident.budget(CFG, NOMINAL, DT, 0.1)
+    time_s, travel = ident.budget(CFG, NOMINAL, DT, math.pi + 0.05)
     plain_time, plain_travel = ident.budget(CFG, NOMINAL, DT, THETA0 + PITCH)
-    assert time_s - plain_time == pytest.approx(2 * CFG.kick_s)
+    ramps = (ident.ramp_time(CFG, NOMINAL, math.pi + 0.05)
+             - ident.ramp_time(CFG, NOMINAL, THETA0 + PITCH))
+    assert time_s - plain_time == pytest.approx(2 * CFG.kick_s + ramps)
     assert travel - plain_travel == pytest.approx(CFG.kick_acceleration * CFG.kick_s**2)
 
 
@@ -312,8 +345,11 @@ def test_the_probe_keeps_its_budget_and_the_arm_its_limits(probed) -> None:
     end = sim.state
     assert abs(end.pivot_velocity) < 1e-6 and end.contact.name == "CLAMPED"
     # At rest on the starting side of hanging, short of the start by the jaws' losses:
-    # about 4 nu f_N / (m g l) a half-swing (a small-angle pendulum's; a bit more here).
-    force = ident.swing_force(CFG, NOMINAL, THETA0 + PITCH)
+    # about 4 nu f_N / (m g l) a half-swing (a small-angle pendulum's; a bit more here),
+    # f_N at most the grip's bound at the bottom at the frictionless swing's speed.
+    bottom = math.sqrt(2.0 * NOMINAL.mgl * (1.0 - math.cos(THETA0 + PITCH - math.pi))
+                       / NOMINAL.pivot_inertia)
+    force = ident.swing_bound(CFG, NOMINAL, math.pi, bottom)
     loss = 4.0 * true.nu * force / true.mgl
     short = THETA0 - end.theta
     assert 0.0 < short < 1.2 * CFG.half_swings * loss
@@ -355,6 +391,39 @@ def test_a_kicked_probe_identifies_a_bar_that_hangs_still() -> None:
     assert abs(sim.state.pivot_velocity) < 1e-6 and sim.stats.linear_slip_events == 0
     _, travel = ident.budget(CFG, NOMINAL, DT, start.phi)
     assert found.probe_travel_m <= travel
+
+
+#: The 20 ms / 5 ms gripper of issue 13's Done-when line 2.
+SLOW = {"gripper_tau_s": 0.02, "gripper_delay_s": 0.005}
+
+
+@pytest.mark.parametrize(("nu_scale", "theta0", "pitch"), [
+    (2.0, -120.0, 105.0),  # near upright: bar.yaml's loosened force held this bar for good
+    (0.5, -80.0, 130.0),   # the paper's second case: the clamped excitation slipped (I < 0)
+])
+def test_the_grip_ramps_down_until_the_true_bar_breaks_away(nu_scale, theta0, pitch) -> None:
+    """A bar with half or twice bar.yaml's nu (and gamma) behind the slow gripper: the
+    probe finds the force at which it breaks away (below what bar.yaml's gamma says holds
+    it, for nu x2), never lets the force under eq. (11)'s bound (no linear slip), keeps
+    the clamped bar still through the excitation and identifies the bar within issue 13's
+    bounds. Before the ramp, both failed (headless, docs/beyond_the_paper.md)."""
+    from swingup_sim.simulator import SimConfig
+
+    true = dataclasses.replace(NOMINAL, nu=NOMINAL.nu * nu_scale,
+                               gamma=NOMINAL.gamma * nu_scale)
+    sim = Simulator(true, SimConfig(**SLOW))
+    start = sim.reset(math.radians(theta0), math.radians(pitch))
+    data = ident.run_probe(sim, CFG, NOMINAL)
+    held = true.mgl * abs(math.sin(start.phi)) / (2.0 * true.gamma)  # static bound, N
+    at = ident.breakaway(data, CFG)
+    assert data.f_n[at] < held and data.f_n[data.swing].min() >= 0.99 * ident.swing_bound(
+        CFG, NOMINAL, math.pi, 0.0)
+    assert np.ptp(data.theta[data.clamped]) < math.radians(0.05)  # no slip while clamped
+    assert sim.stats.linear_slip_events == 0
+    found = ident.identify(sim.arm, data, CFG, NOMINAL)
+    for name, bound in BOUNDS.items():
+        est = getattr(found, name)
+        assert abs(est.relative_error(getattr(true, TRUE_FIELD[name]))) < bound, (name, est)
 
 
 #: What a cell measures, per ProbeRun's doc: the controller node builds its samples from

@@ -95,8 +95,11 @@ _JAC_STEP = 1e-6
 #: Relative step of the output-error fit's Jacobian (the trajectory is integrated in
 #: substeps: a step well above their round-off).
 _FIT_STEP = 1e-5
-#: The swing's force counts as settled within this factor of its median.
-_SETTLED = 1.05
+#: The bar counts as moving once theta's moving average is off its clamped value by this
+#: many of the average's noise sigmas ...
+_MOVED_SIGMAS = 5.0
+#: ... and by at least this, rad (0.1 deg: a noise-free sensor).
+_MOVED_FLOOR = math.radians(0.1)
 #: Samples of the line through the measured phi that starts the fit's phi and phi_dot.
 _SLOPE_SAMPLES = 15
 #: A turning point of the running swing counts once the rate has passed this x stuck_rate.
@@ -114,7 +117,12 @@ class ProbeConfig:
     settle_s: float = doc("rest after the excitation and after the swing, s")
     clamp_force: float = doc("per-jaw clamp force during the excitation and after the swing, N")
     slip_margin: float = doc(
-        "factor on eq. (11)'s force at the swing's bottom, the loosened grip's f_N, 1")
+        "factor on eq. (11)'s force, the loosened grip's least f_N, 1")
+    release_tau_s: float = doc(
+        "e-folding time of the loosened grip's ramp down from clamp_force, s")
+    force_lead_s: float = doc(
+        "look-ahead of the loosened grip's eq. (11) bound on the bar's rate (covers the "
+        "gripper's lag and delay), s")
     half_swings: int = doc("half-swings of the loosened swing, even (ends on the start side), 1")
     stuck_s: float = doc("the swing also ends when the bar has been still this long, s")
     stuck_rate: float = doc("|moving average of theta_dot| below which the bar is still, rad/s")
@@ -131,6 +139,7 @@ class ProbeConfig:
 
     def __post_init__(self) -> None:
         require_positive(self, "travel", "period_s", "clamp_force", "slip_margin",
+                         "release_tau_s", "force_lead_s",
                          "swing_timeout_s", "min_amplitude", "stuck_s", "stuck_rate",
                          "kick_acceleration", "kick_s")
         require_non_negative(self, "settle_s", "fit_hold_s")
@@ -292,34 +301,35 @@ def excitation(cfg: ProbeConfig, dt: float, direction: float = 1.0) -> np.ndarra
     return direction * 0.5 * cfg.travel * w * w * np.cos(w * t_mid)
 
 
-def _loose_force(cfg: ProbeConfig, nominal: BarParams, phi0: float) -> float:
-    """``slip_margin`` x eq. (11) at the bottom of a swing from rest at ``phi0`` (eq. 12
-    without friction for the speed there), bar.yaml's bar, N per jaw."""
+def swing_bound(cfg: ProbeConfig, nominal: BarParams, phi: float, rate: float,
+                a: float = 0.0) -> float:
+    """The loosened grip's least per-jaw force (N): ``slip_margin`` x eq. (11) (bar.yaml's
+    bar) at the rate the bar can reach within ``force_lead_s`` (|rate| + force_lead_s x
+    the largest |phi_ddot| of eq. 3 without friction, m l (g + |a|) / I_p: the command
+    leads the gripper's lag and delay), the larger of that at ``phi`` and at the bottom
+    (phi = pi, where gravity adds to the centripetal load). Evaluated each step on the
+    sensed rate, it rises as the bar speeds up and falls at the turning points."""
+    lead = nominal.mass * nominal.com_offset * (nominal.gravity + abs(a)) / nominal.pivot_inertia
+    reach = abs(rate) + cfg.force_lead_s * lead
+    return cfg.slip_margin * max(grip_force(nominal, phi, reach, 0.0, a),
+                                 grip_force(nominal, math.pi, reach, 0.0, a))
+
+
+def swing_peak(cfg: ProbeConfig, nominal: BarParams, phi0: float) -> float:
+    """``slip_margin`` x eq. (11) at the bottom of a frictionless swing from rest at
+    ``phi0`` (eq. 12 for the speed there), bar.yaml's bar, N per jaw: the most any point of
+    the loosened swing needs, so :func:`swing_bound`'s look-ahead is capped at it."""
     rate2 = 2.0 * nominal.mgl * (1.0 - math.cos(phi0 - math.pi)) / nominal.pivot_inertia
     return cfg.slip_margin * grip_force(nominal, math.pi, math.sqrt(rate2), 0.0, 0.0)
 
 
-def swing_force(cfg: ProbeConfig, nominal: BarParams, phi0: float) -> float:
-    """Part (b)'s per-jaw force (N): :func:`_loose_force`; with a kick (:func:`needs_kick`),
-    eq. (11) also at the rate its first pulse adds, at most m l kick_acceleration kick_s /
-    I_p (eq. 3), and at the kick's own acceleration."""
-    rate2 = 2.0 * nominal.mgl * (1.0 - math.cos(phi0 - math.pi)) / nominal.pivot_inertia
-    a = 0.0
-    if needs_kick(cfg, nominal, phi0):
-        a = cfg.kick_acceleration
-        kicked = nominal.mass * nominal.com_offset * a * cfg.kick_s / nominal.pivot_inertia
-        rate2 += kicked * kicked
-    return cfg.slip_margin * grip_force(nominal, math.pi, math.sqrt(rate2), 0.0, a)
-
-
 def needs_kick(cfg: ProbeConfig, nominal: BarParams, phi0: float) -> bool:
-    """Whether a loosened grip alone would leave the bar at ``phi0`` (bar.yaml's bar): too
-    near hanging to swing usefully, or held by the jaws at the swing's force
-    (2 gamma f_N >= m g l |sin phi0|, e.g. near upright)."""
-    if abs(wrap(phi0 - math.pi)) < cfg.min_amplitude:
-        return True
-    return 2.0 * nominal.gamma * _loose_force(cfg, nominal, phi0) >= nominal.mgl * abs(
-        math.sin(phi0))
+    """Whether the bar at ``phi0`` is too near hanging (``min_amplitude``) to swing usefully
+    on its own once loosened. A bar held by the jaws elsewhere (near upright, or with more
+    friction than bar.yaml's) is not kicked: the grip's ramp (:func:`_loosened_swing`)
+    goes down until it breaks away. ``nominal`` is kept for the signature's callers."""
+    del nominal
+    return abs(wrap(phi0 - math.pi)) < cfg.min_amplitude
 
 
 def kick(cfg: ProbeConfig, dt: float, phi0: float) -> np.ndarray:
@@ -336,18 +346,27 @@ def kick(cfg: ProbeConfig, dt: float, phi0: float) -> np.ndarray:
     return np.repeat([k, -k], n)
 
 
+def ramp_time(cfg: ProbeConfig, nominal: BarParams, phi0: float) -> float:
+    """The grip's ramp from ``clamp_force`` down to the bound at rest at ``phi0``
+    (:func:`swing_bound`), s: the longest the bar can stay held before it breaks away."""
+    floor = swing_bound(cfg, nominal, phi0, 0.0)
+    return cfg.release_tau_s * math.log(max(cfg.clamp_force / floor, 1.0))
+
+
 def budget(cfg: ProbeConfig, nominal: BarParams, dt: float, phi0: float
            ) -> tuple[float, float]:
     """(time s, travel m) the probe is planned to take from ``phi0`` (module doc): the
-    excitation, two settles, ``half_swings`` small-angle half-periods pi sqrt(I_p / (m g l))
-    and a kick if one is needed (its travel k kick_s^2 added: it may go either way)."""
+    excitation, two settles, the grip's ramp (:func:`ramp_time`), ``half_swings``
+    small-angle half-periods pi sqrt(I_p / (m g l)) and a kick if one is needed (its travel
+    k kick_s^2 added: it may go either way)."""
     half_period = math.pi * math.sqrt(nominal.pivot_inertia / nominal.mgl)
     steps = round(cfg.cycles * cfg.period_s / dt) + 2 * round(cfg.settle_s / dt)
     travel = cfg.travel
     if needs_kick(cfg, nominal, phi0):
         steps += 2 * round(cfg.kick_s / dt)
         travel += cfg.kick_acceleration * cfg.kick_s**2
-    return steps * dt + cfg.half_swings * half_period, travel
+    return (steps * dt + ramp_time(cfg, nominal, phi0) + cfg.half_swings * half_period,
+            travel)
 
 
 class ProbeRun:
@@ -401,11 +420,8 @@ class ProbeRun:
             yield float(a), cfg.clamp_force, 1
         for _ in range(round(cfg.settle_s / dt)):
             yield 0.0, cfg.clamp_force, 1
-        force = swing_force(cfg, nominal, first.phi)
-        if needs_kick(cfg, nominal, first.phi):
-            for a in kick(cfg, dt, first.phi):
-                yield float(a), force, 2
-        yield from _loosened_swing(cfg, dt, force)
+        pulses = kick(cfg, dt, first.phi) if needs_kick(cfg, nominal, first.phi) else ()
+        yield from _loosened_swing(cfg, dt, nominal, first, [float(a) for a in pulses])
         for _ in range(round(cfg.settle_s / dt)):
             yield 0.0, cfg.clamp_force, 0
 
@@ -431,25 +447,47 @@ def run_probe(plant: Any, cfg: ProbeConfig, nominal: BarParams,
     return probe.data
 
 
-def _loosened_swing(cfg: ProbeConfig, dt: float, force: float) -> Any:
-    """Part (b): f_N = ``force`` with the pivot still until the last turning point: the
-    moving average of theta_dot changes sign after it has passed ``_TURN_FACTOR`` x
-    ``stuck_rate`` the other way (noise flips it back and forth near a turning point, and
-    through a slow start from near upright; neither counts). A generator of commands
-    (a, f_N, part) sent the sample each led to (:meth:`ProbeRun._commands`)."""
+def _loosened_swing(cfg: ProbeConfig, dt: float, nominal: BarParams, first: Any,
+                    pulses: list[float]) -> Any:
+    """Part (b), pivot still: f_N ramps down from ``clamp_force`` (e-folding
+    ``release_tau_s``) to :func:`swing_bound` of each sensed sample, so the bar breaks
+    away at whatever force its true gamma allows, and the jaws then follow eq. (11) through
+    the swing (at most :func:`swing_peak`, all the swing needs: the old fixed force). The
+    force is found, not sized from bar.yaml's nu: with a stickier bar than bar.yaml's, a
+    force sized for bar.yaml's held it for good (near upright the fixed force must carry
+    the bottom's speed from the start; the bound on the sensed rate rises only with it).
+    ``pulses`` (a kick, near hanging) start once the ramp is down to the bound. The swing
+    ends at the
+    ``half_swings``-th turning point: the moving average of theta_dot changes sign after it
+    has passed ``_TURN_FACTOR`` x ``stuck_rate`` the other way (noise flips it back and
+    forth near a turning point, and through a slow start from near upright; neither
+    counts). A generator of commands (a, f_N, part) sent the sample each led to
+    (:meth:`ProbeRun._commands`)."""
     window = cfg.rate_window
     threshold = _TURN_FACTOR * cfg.stuck_rate
+    decay = math.exp(-dt / cfg.release_tau_s)
     rates: list[float] = []
     turns, still, armed, direction = 0, 0, False, 0.0
+    ramp, kicked, s = cfg.clamp_force, 0, first
+    least, peak = math.inf, swing_peak(cfg, nominal, first.phi)
     for _ in range(round(cfg.swing_timeout_s / dt)):
-        s = yield 0.0, force, 2
+        ramp *= decay
+        a = 0.0
+        if pulses and kicked < len(pulses) and (
+                kicked or ramp <= swing_bound(cfg, nominal, s.phi, s.theta_dot,
+                                              cfg.kick_acceleration)):
+            a, kicked = pulses[kicked], kicked + 1
+        bound = swing_bound(cfg, nominal, s.phi, s.theta_dot, a)
+        force = max(ramp, bound if a else min(bound, peak))
+        least = min(least, force)
+        s = yield a, force, 2
         rates.append(s.theta_dot)
         if len(rates) < window:
             continue
         mean = sum(rates[-window:]) / window
         still = still + 1 if abs(mean) < cfg.stuck_rate and turns else 0
         if still * dt >= cfg.stuck_s:
-            return  # the jaws hold it: more friction than bar.yaml says
+            return  # stuck after a turning point: more friction than bar.yaml says
         sign_now = math.copysign(1.0, mean)
         if abs(mean) >= threshold:
             direction = direction or sign_now
@@ -458,6 +496,9 @@ def _loosened_swing(cfg: ProbeConfig, dt: float, force: float) -> Any:
             turns, armed, direction = turns + 1, False, sign_now
             if turns == cfg.half_swings:
                 return
+    if not direction:
+        raise RuntimeError(f"the bar did not break away in {cfg.swing_timeout_s} s, the grip "
+                           f"down to {least:.2f} N (eq. 11's bound)")
     raise RuntimeError(f"the loosened swing did not make {cfg.half_swings} half-swings in "
                        f"{cfg.swing_timeout_s} s ({turns} turning points)")
 
@@ -571,6 +612,33 @@ def min_turn_gap(nominal: BarParams, dt: float) -> int:
     return max(1, round(0.25 * math.pi * math.sqrt(nominal.pivot_inertia / nominal.mgl) / dt))
 
 
+def breakaway(data: ProbeData, cfg: ProbeConfig) -> int:
+    """The sample at which the loosened bar is first seen moving: the centre of the first
+    ``rate_window``-sample moving average of the sensed theta, after the release, that is
+    off its clamped value (the mean of the last window before the release) by more than
+    :data:`_MOVED_SIGMAS` of that average's noise (the sensor's sigma from the clamped
+    samples, where theta does not move in the jaws; at least :data:`_MOVED_FLOOR` rad).
+
+    Before it the jaws still hold the bar (the grip is ramping down: static friction,
+    gamma, which is not identified), so the fits of part (b) start here, the bar already
+    sliding at the kinetic nu they identify. ValueError if it never moves."""
+    idx = np.flatnonzero(data.swing)
+    if idx.size < 3:
+        raise ValueError("the probe's data hold no loosened swing")
+    w = cfg.rate_window
+    release, end = int(idx[0]), int(idx[-1])
+    theta = np.unwrap(data.theta)
+    clamped = theta[data.clamped]
+    sigma = float(np.std(clamped)) if clamped.size > 1 else 0.0
+    reference = float(np.mean(theta[max(0, release - w):release]))
+    average = np.convolve(theta[release:end + 1], np.ones(w) / w, mode="valid")
+    moved = np.flatnonzero(np.abs(average - reference)
+                           > max(_MOVED_SIGMAS * sigma / math.sqrt(w), _MOVED_FLOOR))
+    if moved.size == 0:
+        raise ValueError("the bar never broke away in the loosened swing")
+    return release + int(moved[0]) + w // 2
+
+
 def swing_windows(data: ProbeData, cfg: ProbeConfig, min_gap: int) -> list[tuple[int, int]]:
     """Sample ranges [i, j] of part (b)'s windows: each half-swing (release, turning points
     of the smoothed theta_dot, re-clamp) split into ``windows_per_half_swing`` pieces.
@@ -578,12 +646,10 @@ def swing_windows(data: ProbeData, cfg: ProbeConfig, min_gap: int) -> list[tuple
     The turning points come from theta by a centred difference over ``rate_window``
     samples (noise-robust; flips within ``min_gap`` samples merged); the friction's sign
     is constant inside each window, and w
-    vanishes at its ends, where a turning point's timing is uncertain.
+    vanishes at its ends, where a turning point's timing is uncertain. The first window
+    starts at :func:`breakaway` (before it the jaws hold the bar).
     """
-    idx = np.flatnonzero(data.swing)
-    if idx.size < 3:
-        raise ValueError("the probe's data hold no loosened swing")
-    start, end = int(idx[0]) - 1, int(idx[-1])  # the release is at rest, from the sample before
+    start, end = breakaway(data, cfg), int(np.flatnonzero(data.swing)[-1])
     phi = np.unwrap(data.theta[start:end + 1])
     half = cfg.rate_window // 2
     rate = np.zeros_like(phi)
@@ -686,13 +752,11 @@ def fit_swing(data: ProbeData, cfg: ProbeConfig, nominal: BarParams,
     bar at 0.5 deg of noise, ~10 x smaller sigma). Its covariance is s^2 (J^T J)^-1 of the
     residuals, the (beta_1, beta_2) block returned.
     """
-    swing = np.flatnonzero(data.swing)
     end = swing_windows(data, cfg, min_turn_gap(nominal, data.dt))[-1][1]
-    # From the first sample after which the grip's force has settled (at once here; a
-    # lagging gripper breaks the bar away at gamma, which is not identified), with the bar's
-    # angle and rate there free: the release's timing does not bias the frequency.
-    settled = data.f_n[swing] <= _SETTLED * float(np.median(data.f_n[swing]))
-    begin = int(swing[np.argmax(settled)]) - 1
+    # From the breakaway (the grip ramps down until the bar slides: before it, static
+    # friction, gamma, which is not identified), with the bar's angle and rate there free:
+    # the release's timing does not bias the frequency.
+    begin = breakaway(data, cfg)
     span = (begin, end)
     phi_all = np.unwrap(data.theta) + data.psi
     measured = phi_all[begin:end + 1]
@@ -758,6 +822,17 @@ def combine(clamped: Fit, swing: Fit) -> tuple[np.ndarray, np.ndarray]:
     return value, np.sqrt(np.diag(jac @ cov @ jac.T))
 
 
+def physical(value: np.ndarray) -> None:
+    """Refuse a fit (``combine``'s m, I, l, nu, I_p, ...) that is not a bar: m, I, l, nu
+    and I_p finite and > 0. ValueError naming each bad value: such a fit is never used
+    (I = I_p - (m l)^2 / m is a small difference, so a poor swing can give I <= 0)."""
+    names = ("m", "I", "l", "nu", "I_p")
+    bad = [f"{n} = {v:.4g}" for n, v in zip(names, value, strict=False)
+           if not (math.isfinite(v) and v > 0.0)]
+    if bad:
+        raise ValueError(f"the fit is not a physical bar ({', '.join(bad)}): not used")
+
+
 def identify(arm: arm_model.ArmModel, data: ProbeData, cfg: ProbeConfig,
              nominal: BarParams) -> Identified:
     """Both parts' fits, combined (module doc). ``arm``: the model whose arm bodies are the
@@ -765,6 +840,7 @@ def identify(arm: arm_model.ArmModel, data: ProbeData, cfg: ProbeConfig,
     for telling turning points from noise)."""
     clamped, swing = fit_clamped(arm, data), fit_swing(data, cfg, nominal)
     value, sigma = combine(clamped, swing)
+    physical(value)
     est = [Estimate(float(v), float(s)) for v, s in zip(value, sigma, strict=True)]
     return Identified(*est, probe_time_s=data.duration, probe_travel_m=data.travel,
                       residual_rms=(clamped.rms, swing.rms))
