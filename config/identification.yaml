@@ -24,7 +24,7 @@
       release_tau_s: 0.01         # s, e-folding time of the ramp down from clamp_force
       force_lead_s: 0.05          # s, look-ahead of the bound on the bar's rate (> the 20 ms
                                   # / 5 ms gripper's lag + delay)
-      half_swings: 2              # 1, even: the bar is clamped back on its starting side
+      half_swings: 4              # 1, even: the bar is clamped back on its starting side
       stuck_s: 0.03               # s, the swing also ends once the bar has been still this long
       stuck_rate: 0.15            # rad/s, |moving average of theta_dot| of a still bar
       swing_timeout_s: 3.0        # s, longest loosened swing before the probe gives up
