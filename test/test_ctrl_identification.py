@@ -257,6 +257,29 @@ def test_the_swing_fit_recovers_a_bar_with_half_or_twice_bar_yamls_nu(nu_scale) 
     assert fit.x == pytest.approx(_betas(true), rel=1e-3)
 
 
+def test_the_sensitivity_pass_is_the_trajectory_and_its_jacobian() -> None:
+    """swing_sensitivity (the fit's one pass) gives swing_trajectory's phi to the bit and
+    its Jacobian as central differences of swing_trajectory do, through turning points
+    and a varying force (the loosened grip follows the swing)."""
+    data = _swing_data(OFF, 0.0, 0)
+    data = dataclasses.replace(data, f_n=data.f_n * (1.0 + 0.3 * np.sin(data.t * 7.0)))
+    span = (int(np.argmax(data.swing)) + 5, data.t.size - 1)
+    p = np.array([*(_betas(OFF) * [1.01, 0.97]), PITCH + THETA0 - 0.01, 0.3])
+    phi, jac = ident.swing_sensitivity(data, span, (p[0], p[1]), (p[2], p[3]),
+                                       OFF.gravity, 5)
+    ref = ident.swing_trajectory(data, span, (p[0], p[1]), (p[2], p[3]), OFF.gravity, 5)
+    np.testing.assert_array_equal(phi, ref)
+    for k in range(4):
+        dp = np.zeros(4)
+        dp[k] = 1e-6 * max(abs(p[k]), 1e-3)
+        up = ident.swing_trajectory(data, span, (p[0] + dp[0], p[1] + dp[1]),
+                                    (p[2] + dp[2], p[3] + dp[3]), OFF.gravity, 5)
+        down = ident.swing_trajectory(data, span, (p[0] - dp[0], p[1] - dp[1]),
+                                      (p[2] - dp[2], p[3] - dp[3]), OFF.gravity, 5)
+        numeric = (up - down) / (2.0 * dp[k])
+        assert np.abs(jac[:, k] - numeric).max() < 1e-4 * np.abs(numeric).max() + 1e-9, k
+
+
 def test_a_fit_that_is_not_a_bar_is_refused_with_its_reason() -> None:
     """The swing of a bar with l = 5 cm, the clamped efforts of one with l = 8 cm: I =
     I_p - (m l)^2 / m comes out negative, and identify refuses it (never used), naming it."""

@@ -12,7 +12,9 @@ parts, from the bar held at rest at its initial angle:
 
 (a) **Bar clamped, a small pivot excitation.** The pivot runs along its horizontal line
     ``x = travel/2 (1 - cos(2 pi t / period))`` for ``cycles`` periods (back to its start, at
-    rest; 4 cm and 0.25 s by default: peak |a| 12.6 m/s^2, peak speed 0.5 m/s), clamped at
+    rest; 4 cm and 0.5 s by default: peak |a| 3.2 m/s^2, peak speed 0.25 m/s; at 0.25 s,
+    12.6 m/s^2, a bar with half bar.yaml's gamma turned in the 100 N clamp, which the
+    regression cannot see, and the fit gave I < 0), clamped at
     ``clamp_force``, then rests ``settle_s``. The arm's rigid-body dynamics are linear in the
     ten inertial parameters of each body, ``tau = Y(q, qd, qdd) pi`` (Pinocchio's
     ``computeJointTorqueRegressor``); the arm's own are known (the UR5 model), so
@@ -25,18 +27,25 @@ parts, from the bar held at rest at its initial angle:
     ``atan2(m c_x, m c_z)`` is the clamp angle (a check on the theta sensor). Accelerations
     are the backward differences of the joint velocities (the mean over each control
     period, what a held command realises), the efforts those logged with them.
-(b) **A short loosened-grip swing, pivot still.** The grip drops to the least per-jaw
-    force that still carries the bar along its length (as the paper's swing grips, "as
-    minimal as possible", Section III-C): ``slip_margin`` x eq. (11) at the bottom of the
-    swing, ``m (g + l phi_dot^2) / mu`` with phi_dot^2 = 2 m g l (1 - cos A0)
-    / I_p from eq. (12) (bar.yaml's bar; A0 its angle from hanging). That is not light: the
+(b) **A short loosened-grip swing, pivot still.** The grip ramps down from the clamp
+    (e-folding ``release_tau_s``) until the bar breaks away, whatever its true gamma,
+    to the least per-jaw force that still carries the bar along its length (as the
+    paper's swing grips, "as minimal as possible", Section III-C): ``slip_margin`` x eq.
+    (11) at the sensed rate plus what it can gain in ``force_lead_s`` (:func:`swing_bound`,
+    bar.yaml's bar), at most that at the bottom of a frictionless swing from the start,
+    ``m (g + l phi_dot^2) / mu`` with phi_dot^2 = 2 m g l (1 - cos A0) / I_p from eq.
+    (12) (A0 its angle from hanging; :func:`swing_peak`). The force is found, not sized
+    from bar.yaml's nu: near upright a fixed force for the bottom's speed held a bar with
+    twice bar.yaml's gamma for good. The fits start at the breakaway (:func:`breakaway`),
+    seen on theta: before it the jaws hold the bar by static friction (gamma, not
+    identified). That grip is not light: the
     jaws that hold the bar's weight drag it with 2 nu f_N >= nu m g / mu, so each half-swing
     loses about 4 nu f_N / (m g l) ~ 2 nu / (mu l) or more (7 deg for the paper's bar). The
     bar swings ``half_swings`` times and is clamped again at the turning point on its
     starting side (or where it sticks, for a bar with more friction than bar.yaml's), so
     the regrasp starts at rest, short of the angle it was asked from by those losses: the
-    paper's first case (30 deg from hanging) ends 27 deg short, 3 deg from hanging, after
-    its 4 half-swings, and the plan must start from the measured angle.
+    paper's first case (30 deg from hanging) ends 15 deg short after its 2 half-swings
+    (27 deg after 4, which is why 2), and the plan must start from the measured angle.
     Eq. (3) with eq. (5), divided by I_p = I + m l^2:
     ``phi_ddot = beta_1 (g sin phi - a cos phi) - beta_2 2 f_N sgn(theta_dot)`` with
     ``beta_1 = m l / I_p`` and ``beta_2 = nu / I_p``: linear in beta. The swing alone fixes
@@ -56,19 +65,19 @@ joint covariance by the delta method (a numerical Jacobian). I about the COM is
 paper's bar I is 7 % of I_p), so its relative sigma is ~15 x that of I_p: the controller's
 model needs I_p (eq. 3) and m, l (eqs. 9-11), which are far better known.
 
-Budget (:func:`budget`): time ``cycles * period + 2 settle_s`` plus the swing's
-``half_swings`` half-periods (at the small-angle period of bar.yaml's bar; a wide swing
-takes longer), 1.87 s for the paper's bar (1.90 s measured on its first case, 1.31 s for
-a bar with twice its nu, which sticks after 2 half-swings); travel ``travel`` (4 cm) along
-the pivot's line one way (``direction``) and back, none during the swing. On the UR5 the
-paper's first case peaks at 0.47 of the elbow's velocity limit and 0.36 of the
-shoulder's effort limit.
+Budget (:func:`budget`): time ``cycles * period + 2 settle_s`` plus the grip's ramp
+(:func:`ramp_time`) and the swing's ``half_swings`` half-periods (at the small-angle
+period of bar.yaml's bar; a wide swing takes longer), 1.82 s for the paper's bar (1.85 s
+measured on its first case); travel ``travel`` (4 cm) along the pivot's line one way
+(``direction``) and back, none during the swing. On the UR5 the paper's first case peaks
+at 0.23 of the elbow's velocity limit and 0.27 of the shoulder's effort limit.
 
 Departures from the paper: the paper identifies nothing; its Coulomb torque (eq. 5) is
 the model fitted for nu. The probe assumes gamma / nu as in bar.yaml (gamma only sets the
-breakaway and is not identified). A bar within ``min_amplitude`` of hanging straight down,
-or held by the loosened jaws near upright, does not swing on its own: a pivot kick
-(:func:`kick`) starts it, which adds 2.8 cm of travel and 0.15 s.
+breakaway and is not identified). A bar within ``min_amplitude`` of hanging straight down
+does not swing on its own: a pivot kick (:func:`kick`) starts it once the ramp is down,
+which adds 2.8 cm of travel and 0.15 s. A fit that is not a bar (m, I, l, nu or I_p not
+> 0: :func:`physical`) is refused with its reason and never used.
 """
 
 from __future__ import annotations
@@ -76,7 +85,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -92,9 +100,9 @@ from swingup_core.params import doc, require_non_negative, require_positive, shi
 _PLANAR_TRANSLATION = (0, 1, 3)
 #: Relative step of the numerical Jacobian of the delta method.
 _JAC_STEP = 1e-6
-#: Relative step of the output-error fit's Jacobian (the trajectory is integrated in
-#: substeps: a step well above their round-off).
-_FIT_STEP = 1e-5
+#: The output-error fit has converged once no parameter moves by more than this, relative
+#: (the sigmas of beta are ~1e-4 relative: far below them).
+_FIT_TOL = 1e-7
 #: The bar counts as moving once theta's moving average is off its clamped value by this
 #: many of the average's noise sigmas ...
 _MOVED_SIGMAS = 5.0
@@ -729,15 +737,83 @@ def swing_trajectory(data: ProbeData, span: tuple[int, int], beta: tuple[float, 
     return out
 
 
-def _model_jacobian(residual: Callable[[np.ndarray], np.ndarray], p: np.ndarray,
-                    r: np.ndarray) -> np.ndarray:
-    """d model / d p by forward differences (residual = data - model)."""
-    jac = np.empty((r.size, p.size))
-    for k in range(p.size):
-        dp = np.zeros_like(p)
-        dp[k] = _FIT_STEP * max(abs(p[k]), 1e-3)
-        jac[:, k] = (r - residual(p + dp)) / dp[k]
-    return jac
+def swing_sensitivity(data: ProbeData, span: tuple[int, int], beta: tuple[float, float],
+                      start: tuple[float, float], gravity: float, substeps: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`swing_trajectory` (the same steps, the same phi) and, in the same pass, its
+    Jacobian d phi / d (beta_1, beta_2, phi_0, phi_dot_0) by the sensitivity equations of
+    those steps (forward mode: each step's derivative carried along; held at rest, the
+    rate's is 0). One pass instead of the 1 + 4 trajectories of forward differences: the
+    fit's cost (issue 13: it runs before every regrasp) is mostly this loop."""
+    b1, b2 = beta
+    i, j = span
+    h = data.dt / substeps
+    phi, rate = start
+    n = j - i + 1
+    out, jac = np.empty(n), np.zeros((n, 4))
+    out[0] = phi
+    jac[0, 2] = 1.0
+    sp0, sp1, sp2, sp3 = 0.0, 0.0, 1.0, 0.0  # d phi / d p
+    sr0, sr1, sr2, sr3 = 0.0, 0.0, 0.0, 1.0  # d rate / d p
+    a_all, f_all = data.a.tolist(), data.f_n.tolist()
+    sin, cos, copysign = math.sin, math.cos, math.copysign
+    for k in range(i + 1, j + 1):
+        a, f2 = a_all[k], 2.0 * f_all[k]
+        drag = b2 * f2
+        for _ in range(substeps):
+            s_, c_ = sin(phi), cos(phi)
+            torque = gravity * s_ - a * c_
+            drive = b1 * torque
+            if rate == 0.0 and abs(drive) <= drag:
+                sr0 = sr1 = sr2 = sr3 = 0.0  # held: the rate stays 0 whatever p
+                continue
+            sign = copysign(1.0, rate if rate else drive)
+            stiff = b1 * (gravity * c_ + a * s_)  # d drive / d phi
+            # d acc / d p = stiff d phi / d p + (torque, -sign 2 f_N, 0, 0)
+            da0, da1 = stiff * sp0 + torque, stiff * sp1 - sign * f2
+            da2, da3 = stiff * sp2, stiff * sp3
+            new = rate + h * (drive - sign * drag)
+            n0, n1, n2, n3 = sr0 + h * da0, sr1 + h * da1, sr2 + h * da2, sr3 + h * da3
+            if new * rate < 0.0:  # the turning point inside the substep (swing_trajectory)
+                after = drive - copysign(drag, new)
+                if after * new > 0.0:
+                    gap = new - rate
+                    rest = h * new / gap
+                    q = h / (gap * gap)  # d rest = q (new d rate - rate d new)
+                    sign2 = copysign(1.0, new)
+                    dr0 = q * (new * sr0 - rate * n0)
+                    dr1 = q * (new * sr1 - rate * n1)
+                    dr2 = q * (new * sr2 - rate * n2)
+                    dr3 = q * (new * sr3 - rate * n3)
+                    # d after = stiff d phi / d p + (torque, -sign2 2 f_N, 0, 0)
+                    n0 = dr0 * after + rest * (stiff * sp0 + torque)
+                    n1 = dr1 * after + rest * (stiff * sp1 - sign2 * f2)
+                    n2 = dr2 * after + rest * stiff * sp2
+                    n3 = dr3 * after + rest * stiff * sp3
+                    new = rest * after
+                else:
+                    new, n0, n1, n2, n3 = 0.0, 0.0, 0.0, 0.0, 0.0
+            rate, sr0, sr1, sr2, sr3 = new, n0, n1, n2, n3
+            phi += h * rate
+            sp0, sp1, sp2, sp3 = sp0 + h * sr0, sp1 + h * sr1, sp2 + h * sr2, sp3 + h * sr3
+        out[k - i] = phi
+        jac[k - i] = (sp0, sp1, sp2, sp3)
+    return out, jac
+
+
+def _swing_start(data: ProbeData, cfg: ProbeConfig, nominal: BarParams) -> np.ndarray:
+    """Where the output-error fit starts: the linear fit's (beta_1, beta_2), or bar.yaml's
+    when that fit cannot be made (too few windows: a short, kicked swing) or is not
+    physical (beta <= 0). From a negative beta_2 (a kicked swing's windows, seen on the
+    paper's bar 5 deg from hanging) Gauss-Newton converged to -nu: the model's friction
+    term is odd in beta_2 through the rate's sign, a second minimum on the wrong side."""
+    try:
+        beta = fit_swing_windows(data, cfg, nominal).x
+    except ValueError:
+        beta = np.zeros(2)
+    if not np.all(beta > 0.0):
+        beta = np.array([nominal.mass * nominal.com_offset, nominal.nu]) / nominal.pivot_inertia
+    return beta
 
 
 def fit_swing(data: ProbeData, cfg: ProbeConfig, nominal: BarParams,
@@ -746,7 +822,7 @@ def fit_swing(data: ProbeData, cfg: ProbeConfig, nominal: BarParams,
 
     The linear fit (:func:`fit_swing_windows`) starts a Gauss-Newton output-error fit of
     (beta_1, beta_2, and phi, phi_dot where the fit starts) to the measured phi
-    (:func:`swing_trajectory`), whose
+    (:func:`swing_trajectory`; its Jacobian from :func:`swing_sensitivity`), whose
     residuals are the sensor's white noise: the phase of the whole swing constrains
     beta_1 (the frequency) far better than windows of one half-swing can (for the paper's
     bar at 0.5 deg of noise, ~10 x smaller sigma). Its covariance is s^2 (J^T J)^-1 of the
@@ -762,27 +838,26 @@ def fit_swing(data: ProbeData, cfg: ProbeConfig, nominal: BarParams,
     measured = phi_all[begin:end + 1]
     ahead = np.arange(_SLOPE_SAMPLES) * data.dt
     rate0, phi0 = np.polyfit(ahead, measured[:_SLOPE_SAMPLES], 1)
-    linear = fit_swing_windows(data, cfg, nominal)
-    p = np.array([*linear.x, phi0, rate0])
+    p = np.array([*_swing_start(data, cfg, nominal), phi0, rate0])
 
-    def residual(params: np.ndarray) -> np.ndarray:
-        return measured - swing_trajectory(data, span, (params[0], params[1]),
-                                           (params[2], params[3]), nominal.gravity, substeps)
+    def model(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(residual data - model, d model / d params) at ``params``."""
+        phi, jac = swing_sensitivity(data, span, (params[0], params[1]),
+                                     (params[2], params[3]), nominal.gravity, substeps)
+        return measured - phi, jac
 
-    r = residual(p)
-    jac = _model_jacobian(residual, p, r)
+    r, jac = model(p)
     for _ in range(iterations):
         step = np.linalg.lstsq(jac, r, rcond=None)[0]  # jac: of the model, r = data - model
         for _halving in range(10):  # a step that does not lower the RSS is halved
-            trial = residual(p + step)
+            trial, trial_jac = model(p + step)
             if trial @ trial <= r @ r:
                 break
             step = 0.5 * step
         else:
             break
-        p, r = p + step, trial
-        jac = _model_jacobian(residual, p, r)
-        if np.all(np.abs(step) <= 1e-9 * np.maximum(np.abs(p), 1e-3)):
+        p, r, jac = p + step, trial, trial_jac
+        if np.all(np.abs(step) <= _FIT_TOL * np.maximum(np.abs(p), 1e-3)):
             break
     # A swing that starts held (a lagging gripper's force settled while the jaws still hold
     # the bar, e.g. near upright) starts at rest: the model's friction stops any small start
