@@ -999,6 +999,13 @@ class RegraspController:
         return Command(a, force, phase)
 
 
+def warm_fit() -> None:
+    """Load what :func:`fit_probe` needs once per process: the UR5's model (Pinocchio's
+    URDF parse, ~1 s of CPU the first time; later arms reuse it). The node runs this in
+    its fit worker at start, so the first regrasp's fit costs only the fit (~0.2 s)."""
+    arm_model.build_arm(BarParams())
+
+
 def fit_probe(nominal: BarParams, gripper_length: float, data: Any,
               cfg: Any) -> tuple[Any, BarParams | str]:
     """The fit of the probe's log (``identification.identify``): (the Identified, its

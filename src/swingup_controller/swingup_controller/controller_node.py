@@ -16,13 +16,14 @@
 - with ``controller.identify`` (issue 13, default true) each regrasp starts with the probe
   (PROBE, ``identification.ProbeRun``): it also subscribes ``/joint_states`` (the arm's
   efforts carry the bar's load) and answers a state only once the joint sample of the same
-  stamp is in (the simulator publishes it right after the state). The probe's fit takes
-  seconds: it runs on a worker thread (``defer_fit``) while the states are answered
-  clamped at rest (the simulator's watchdog wants commands: waiting without any, 0.5 s
-  was a safe stop), and the executor keeps answering parameters, pings and the action.
-  The regrasp then starts later in sim time than headless, by the fit's wall time in
-  steps. The identified bar, with its 1-sigma, is in the action result (``identified``,
-  msg/IdentifiedBar).
+  stamp is in (the simulator publishes it right after the state). The probe's fit (about
+  0.2 s of CPU) runs in a worker process (``defer_fit``; spawned at the node's start with
+  the UR5's model loaded, ~1.5 s of CPU a regrasp would otherwise pay) while the states
+  are answered clamped at rest for ``identification.fit_hold_s`` (the simulator's watchdog
+  wants commands: waiting without any, 0.5 s was a safe stop), and the executor keeps
+  answering parameters, pings and the action; only a fit slower than those held steps
+  starts the regrasp later in sim time than headless. The identified bar, with its
+  1-sigma, is in the action result (``identified``, msg/IdentifiedBar).
 
 Parameters: ``swingup_controller.config.ControllerConfig`` (config/controller.yaml), the
 probe's ``identification.*`` (config/identification.yaml) and the bar, ``bar.*``
@@ -63,7 +64,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from swingup_controller.algorithm import Phase, Record, RegraspGoal, fit_probe
+from swingup_controller.algorithm import Phase, Record, RegraspGoal, fit_probe, warm_fit
 from swingup_controller.config import ControllerConfig
 from swingup_controller.estimator import make_controller
 from swingup_controller.identification import ArmSample, Identified, ProbeConfig
@@ -232,6 +233,8 @@ class ControllerNode(Node):
         # the EKF if estimator: ekf
         self.controller = make_controller(self.bar, self.cfg, self.probe_cfg)
         self.controller.defer_fit = True  # the fit in a worker process (_start_fit)
+        if self.cfg.identify:  # its spawn, imports and the UR5's model now, not in a regrasp
+            _fit_pool().submit(warm_fit)
         self._joints: JointState | None = None  # the latest joint sample (PROBE pairs it)
         self._pending: ObjectState | None = None  # a state waiting for its joints or the fit
         self._fit: concurrent.futures.Future | None = None
