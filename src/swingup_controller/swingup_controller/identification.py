@@ -44,8 +44,10 @@ parts, from the bar held at rest at its initial angle:
     bar swings ``half_swings`` times and is clamped again at the turning point on its
     starting side (or where it sticks, for a bar with more friction than bar.yaml's), so
     the regrasp starts at rest, short of the angle it was asked from by those losses: the
-    paper's first case (30 deg from hanging) ends 15 deg short after its 2 half-swings
-    (27 deg after 4, which is why 2), and the plan must start from the measured angle.
+    paper's first case (30 deg from hanging) ends 28 deg short after its 4 half-swings,
+    and the plan must start from the measured angle. (2 half-swings end nearer the start,
+    but the paper's second case then ends with the goal's energy, which eqs. (23)/(25)
+    refuse.)
     Eq. (3) with eq. (5), divided by I_p = I + m l^2:
     ``phi_ddot = beta_1 (g sin phi - a cos phi) - beta_2 2 f_N sgn(theta_dot)`` with
     ``beta_1 = m l / I_p`` and ``beta_2 = nu / I_p``: linear in beta. The swing alone fixes
