@@ -81,10 +81,15 @@ def parser() -> argparse.ArgumentParser:
                    help="a bar parameter file in config/bar.yaml's layout (bar.* keys) for "
                         "the simulator only: the 'unknown bar' the controller, which keeps "
                         "config/bar.yaml, does not know (as the launch file's true_bar:=FILE)")
-    p.add_argument("--identify", action="store_true",
-                   help="identify the bar on the robot first (controller.identify true: the "
-                        "probe of config/identification.yaml, then the regrasp planned with "
-                        "what it found, from where it left the bar). Default: bar.yaml")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--identify", action="store_true",
+                       help="identify the bar on the robot first (controller.identify true, "
+                            "config/controller.yaml's default: the probe of "
+                            "config/identification.yaml, then the regrasp planned with what "
+                            "it found, from where it left the bar)")
+    which.add_argument("--no-identify", action="store_true",
+                       help="plan with config/bar.yaml as the paper does "
+                            "(controller.identify false)")
     p.add_argument("--json", action="store_true",
                    help="last line: one JSON object with the result")
     return p
@@ -121,7 +126,8 @@ def start_graph(graph: Graph, args: argparse.Namespace) -> None:
     if args.bag is not None:
         sup_params.append(f"first_bag_path:={args.bag.resolve()}")
     params = {"supervisor": sup_params,
-              "controller": ["controller.identify:=true"] if args.identify else []}
+              "controller": (["controller.identify:=false"] if args.no_identify else
+                             ["controller.identify:=true"] if args.identify else [])}
     for name in graph_nodes(recorder):
         graph.start(name, profiles=profiles, params=[*rate(name), *params.get(name, [])],
                     files=true_bar_files(name, args.true_bar))
