@@ -53,6 +53,7 @@ import concurrent.futures
 import functools
 import math
 import multiprocessing
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -214,9 +215,12 @@ class _Run:
 @functools.cache
 def _fit_pool() -> concurrent.futures.ProcessPoolExecutor:
     """One worker process for the probe's fits (spawned: a fork of a process with DDS
-    threads may inherit their locks held)."""
+    threads may inherit their locks held). It ignores SIGINT: a launch's or a terminal's
+    Ctrl-C reaches the whole process group, and the idle worker printed a KeyboardInterrupt
+    traceback into the controller's log (test_graph_stop); the node shuts it down."""
     return concurrent.futures.ProcessPoolExecutor(
-        max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+        max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+        initializer=functools.partial(signal.signal, signal.SIGINT, signal.SIG_IGN))
 
 
 class ControllerNode(Node):
