@@ -12,7 +12,9 @@ parts, from the bar held at rest at its initial angle:
 
 (a) **Bar clamped, a small pivot excitation.** The pivot runs along its horizontal line
     ``x = travel/2 (1 - cos(2 pi t / period))`` for ``cycles`` periods (back to its start, at
-    rest; 4 cm and 0.25 s by default: peak |a| 12.6 m/s^2, peak speed 0.5 m/s), clamped at
+    rest; 4 cm and 0.5 s by default: peak |a| 3.2 m/s^2, peak speed 0.25 m/s; at 0.25 s,
+    12.6 m/s^2, a bar with half bar.yaml's gamma turned in the 100 N clamp, which the
+    regression cannot see, and the fit gave I < 0), clamped at
     ``clamp_force``, then rests ``settle_s``. The arm's rigid-body dynamics are linear in the
     ten inertial parameters of each body, ``tau = Y(q, qd, qdd) pi`` (Pinocchio's
     ``computeJointTorqueRegressor``); the arm's own are known (the UR5 model), so
@@ -25,18 +27,27 @@ parts, from the bar held at rest at its initial angle:
     ``atan2(m c_x, m c_z)`` is the clamp angle (a check on the theta sensor). Accelerations
     are the backward differences of the joint velocities (the mean over each control
     period, what a held command realises), the efforts those logged with them.
-(b) **A short loosened-grip swing, pivot still.** The grip drops to the least per-jaw
-    force that still carries the bar along its length (as the paper's swing grips, "as
-    minimal as possible", Section III-C): ``slip_margin`` x eq. (11) at the bottom of the
-    swing, ``m (g + l phi_dot^2) / mu`` with phi_dot^2 = 2 m g l (1 - cos A0)
-    / I_p from eq. (12) (bar.yaml's bar; A0 its angle from hanging). That is not light: the
+(b) **A short loosened-grip swing, pivot still.** The grip ramps down from the clamp
+    (e-folding ``release_tau_s``) until the bar breaks away, whatever its true gamma,
+    to the least per-jaw force that still carries the bar along its length (as the
+    paper's swing grips, "as minimal as possible", Section III-C): ``slip_margin`` x eq.
+    (11) at the sensed rate plus what it can gain in ``force_lead_s`` (:func:`swing_bound`,
+    bar.yaml's bar), at most that at the bottom of a frictionless swing from the start,
+    ``m (g + l phi_dot^2) / mu`` with phi_dot^2 = 2 m g l (1 - cos A0) / I_p from eq.
+    (12) (A0 its angle from hanging; :func:`swing_peak`). The force is found, not sized
+    from bar.yaml's nu: near upright a fixed force for the bottom's speed held a bar with
+    twice bar.yaml's gamma for good. The fits start at the breakaway (:func:`breakaway`),
+    seen on theta: before it the jaws hold the bar by static friction (gamma, not
+    identified). That grip is not light: the
     jaws that hold the bar's weight drag it with 2 nu f_N >= nu m g / mu, so each half-swing
     loses about 4 nu f_N / (m g l) ~ 2 nu / (mu l) or more (7 deg for the paper's bar). The
     bar swings ``half_swings`` times and is clamped again at the turning point on its
     starting side (or where it sticks, for a bar with more friction than bar.yaml's), so
     the regrasp starts at rest, short of the angle it was asked from by those losses: the
-    paper's first case (30 deg from hanging) ends 27 deg short, 3 deg from hanging, after
-    its 4 half-swings, and the plan must start from the measured angle.
+    paper's first case (30 deg from hanging) ends 28 deg short after its 4 half-swings,
+    and the plan must start from the measured angle. (2 half-swings end nearer the start,
+    but the paper's second case then ends with the goal's energy, which eqs. (23)/(25)
+    refuse.)
     Eq. (3) with eq. (5), divided by I_p = I + m l^2:
     ``phi_ddot = beta_1 (g sin phi - a cos phi) - beta_2 2 f_N sgn(theta_dot)`` with
     ``beta_1 = m l / I_p`` and ``beta_2 = nu / I_p``: linear in beta. The swing alone fixes
@@ -56,19 +67,19 @@ joint covariance by the delta method (a numerical Jacobian). I about the COM is
 paper's bar I is 7 % of I_p), so its relative sigma is ~15 x that of I_p: the controller's
 model needs I_p (eq. 3) and m, l (eqs. 9-11), which are far better known.
 
-Budget (:func:`budget`): time ``cycles * period + 2 settle_s`` plus the swing's
-``half_swings`` half-periods (at the small-angle period of bar.yaml's bar; a wide swing
-takes longer), 1.87 s for the paper's bar (1.90 s measured on its first case, 1.31 s for
-a bar with twice its nu, which sticks after 2 half-swings); travel ``travel`` (4 cm) along
-the pivot's line one way (``direction``) and back, none during the swing. On the UR5 the
-paper's first case peaks at 0.47 of the elbow's velocity limit and 0.36 of the
-shoulder's effort limit.
+Budget (:func:`budget`): time ``cycles * period + 2 settle_s`` plus the grip's ramp
+(:func:`ramp_time`) and the swing's ``half_swings`` half-periods (at the small-angle
+period of bar.yaml's bar; a wide swing takes longer), 1.82 s for the paper's bar (1.85 s
+measured on its first case); travel ``travel`` (4 cm) along the pivot's line one way
+(``direction``) and back, none during the swing. On the UR5 the paper's first case peaks
+at 0.23 of the elbow's velocity limit and 0.27 of the shoulder's effort limit.
 
 Departures from the paper: the paper identifies nothing; its Coulomb torque (eq. 5) is
 the model fitted for nu. The probe assumes gamma / nu as in bar.yaml (gamma only sets the
-breakaway and is not identified). A bar within ``min_amplitude`` of hanging straight down,
-or held by the loosened jaws near upright, does not swing on its own: a pivot kick
-(:func:`kick`) starts it, which adds 2.8 cm of travel and 0.15 s.
+breakaway and is not identified). A bar within ``min_amplitude`` of hanging straight down
+does not swing on its own: a pivot kick (:func:`kick`) starts it once the ramp is down,
+which adds 2.8 cm of travel and 0.15 s. A fit that is not a bar (m, I, l, nu or I_p not
+> 0: :func:`physical`) is refused with its reason and never used.
 """
 
 from __future__ import annotations
@@ -76,7 +87,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -92,11 +102,14 @@ from swingup_core.params import doc, require_non_negative, require_positive, shi
 _PLANAR_TRANSLATION = (0, 1, 3)
 #: Relative step of the numerical Jacobian of the delta method.
 _JAC_STEP = 1e-6
-#: Relative step of the output-error fit's Jacobian (the trajectory is integrated in
-#: substeps: a step well above their round-off).
-_FIT_STEP = 1e-5
-#: The swing's force counts as settled within this factor of its median.
-_SETTLED = 1.05
+#: The output-error fit has converged once no parameter moves by more than this, relative
+#: (the sigmas of beta are ~1e-4 relative: far below them).
+_FIT_TOL = 1e-7
+#: The bar counts as moving once theta's moving average is off its clamped value by this
+#: many of the average's noise sigmas ...
+_MOVED_SIGMAS = 5.0
+#: ... and by at least this, rad (0.1 deg: a noise-free sensor).
+_MOVED_FLOOR = math.radians(0.1)
 #: Samples of the line through the measured phi that starts the fit's phi and phi_dot.
 _SLOPE_SAMPLES = 15
 #: A turning point of the running swing counts once the rate has passed this x stuck_rate.
@@ -114,7 +127,12 @@ class ProbeConfig:
     settle_s: float = doc("rest after the excitation and after the swing, s")
     clamp_force: float = doc("per-jaw clamp force during the excitation and after the swing, N")
     slip_margin: float = doc(
-        "factor on eq. (11)'s force at the swing's bottom, the loosened grip's f_N, 1")
+        "factor on eq. (11)'s force, the loosened grip's least f_N, 1")
+    release_tau_s: float = doc(
+        "e-folding time of the loosened grip's ramp down from clamp_force, s")
+    force_lead_s: float = doc(
+        "look-ahead of the loosened grip's eq. (11) bound on the bar's rate (covers the "
+        "gripper's lag and delay), s")
     half_swings: int = doc("half-swings of the loosened swing, even (ends on the start side), 1")
     stuck_s: float = doc("the swing also ends when the bar has been still this long, s")
     stuck_rate: float = doc("|moving average of theta_dot| below which the bar is still, rad/s")
@@ -131,6 +149,7 @@ class ProbeConfig:
 
     def __post_init__(self) -> None:
         require_positive(self, "travel", "period_s", "clamp_force", "slip_margin",
+                         "release_tau_s", "force_lead_s",
                          "swing_timeout_s", "min_amplitude", "stuck_s", "stuck_rate",
                          "kick_acceleration", "kick_s")
         require_non_negative(self, "settle_s", "fit_hold_s")
@@ -292,34 +311,35 @@ def excitation(cfg: ProbeConfig, dt: float, direction: float = 1.0) -> np.ndarra
     return direction * 0.5 * cfg.travel * w * w * np.cos(w * t_mid)
 
 
-def _loose_force(cfg: ProbeConfig, nominal: BarParams, phi0: float) -> float:
-    """``slip_margin`` x eq. (11) at the bottom of a swing from rest at ``phi0`` (eq. 12
-    without friction for the speed there), bar.yaml's bar, N per jaw."""
+def swing_bound(cfg: ProbeConfig, nominal: BarParams, phi: float, rate: float,
+                a: float = 0.0) -> float:
+    """The loosened grip's least per-jaw force (N): ``slip_margin`` x eq. (11) (bar.yaml's
+    bar) at the rate the bar can reach within ``force_lead_s`` (|rate| + force_lead_s x
+    the largest |phi_ddot| of eq. 3 without friction, m l (g + |a|) / I_p: the command
+    leads the gripper's lag and delay), the larger of that at ``phi`` and at the bottom
+    (phi = pi, where gravity adds to the centripetal load). Evaluated each step on the
+    sensed rate, it rises as the bar speeds up and falls at the turning points."""
+    lead = nominal.mass * nominal.com_offset * (nominal.gravity + abs(a)) / nominal.pivot_inertia
+    reach = abs(rate) + cfg.force_lead_s * lead
+    return cfg.slip_margin * max(grip_force(nominal, phi, reach, 0.0, a),
+                                 grip_force(nominal, math.pi, reach, 0.0, a))
+
+
+def swing_peak(cfg: ProbeConfig, nominal: BarParams, phi0: float) -> float:
+    """``slip_margin`` x eq. (11) at the bottom of a frictionless swing from rest at
+    ``phi0`` (eq. 12 for the speed there), bar.yaml's bar, N per jaw: the most any point of
+    the loosened swing needs, so :func:`swing_bound`'s look-ahead is capped at it."""
     rate2 = 2.0 * nominal.mgl * (1.0 - math.cos(phi0 - math.pi)) / nominal.pivot_inertia
     return cfg.slip_margin * grip_force(nominal, math.pi, math.sqrt(rate2), 0.0, 0.0)
 
 
-def swing_force(cfg: ProbeConfig, nominal: BarParams, phi0: float) -> float:
-    """Part (b)'s per-jaw force (N): :func:`_loose_force`; with a kick (:func:`needs_kick`),
-    eq. (11) also at the rate its first pulse adds, at most m l kick_acceleration kick_s /
-    I_p (eq. 3), and at the kick's own acceleration."""
-    rate2 = 2.0 * nominal.mgl * (1.0 - math.cos(phi0 - math.pi)) / nominal.pivot_inertia
-    a = 0.0
-    if needs_kick(cfg, nominal, phi0):
-        a = cfg.kick_acceleration
-        kicked = nominal.mass * nominal.com_offset * a * cfg.kick_s / nominal.pivot_inertia
-        rate2 += kicked * kicked
-    return cfg.slip_margin * grip_force(nominal, math.pi, math.sqrt(rate2), 0.0, a)
-
-
 def needs_kick(cfg: ProbeConfig, nominal: BarParams, phi0: float) -> bool:
-    """Whether a loosened grip alone would leave the bar at ``phi0`` (bar.yaml's bar): too
-    near hanging to swing usefully, or held by the jaws at the swing's force
-    (2 gamma f_N >= m g l |sin phi0|, e.g. near upright)."""
-    if abs(wrap(phi0 - math.pi)) < cfg.min_amplitude:
-        return True
-    return 2.0 * nominal.gamma * _loose_force(cfg, nominal, phi0) >= nominal.mgl * abs(
-        math.sin(phi0))
+    """Whether the bar at ``phi0`` is too near hanging (``min_amplitude``) to swing usefully
+    on its own once loosened. A bar held by the jaws elsewhere (near upright, or with more
+    friction than bar.yaml's) is not kicked: the grip's ramp (:func:`_loosened_swing`)
+    goes down until it breaks away. ``nominal`` is kept for the signature's callers."""
+    del nominal
+    return abs(wrap(phi0 - math.pi)) < cfg.min_amplitude
 
 
 def kick(cfg: ProbeConfig, dt: float, phi0: float) -> np.ndarray:
@@ -336,18 +356,27 @@ def kick(cfg: ProbeConfig, dt: float, phi0: float) -> np.ndarray:
     return np.repeat([k, -k], n)
 
 
+def ramp_time(cfg: ProbeConfig, nominal: BarParams, phi0: float) -> float:
+    """The grip's ramp from ``clamp_force`` down to the bound at rest at ``phi0``
+    (:func:`swing_bound`), s: the longest the bar can stay held before it breaks away."""
+    floor = swing_bound(cfg, nominal, phi0, 0.0)
+    return cfg.release_tau_s * math.log(max(cfg.clamp_force / floor, 1.0))
+
+
 def budget(cfg: ProbeConfig, nominal: BarParams, dt: float, phi0: float
            ) -> tuple[float, float]:
     """(time s, travel m) the probe is planned to take from ``phi0`` (module doc): the
-    excitation, two settles, ``half_swings`` small-angle half-periods pi sqrt(I_p / (m g l))
-    and a kick if one is needed (its travel k kick_s^2 added: it may go either way)."""
+    excitation, two settles, the grip's ramp (:func:`ramp_time`), ``half_swings``
+    small-angle half-periods pi sqrt(I_p / (m g l)) and a kick if one is needed (its travel
+    k kick_s^2 added: it may go either way)."""
     half_period = math.pi * math.sqrt(nominal.pivot_inertia / nominal.mgl)
     steps = round(cfg.cycles * cfg.period_s / dt) + 2 * round(cfg.settle_s / dt)
     travel = cfg.travel
     if needs_kick(cfg, nominal, phi0):
         steps += 2 * round(cfg.kick_s / dt)
         travel += cfg.kick_acceleration * cfg.kick_s**2
-    return steps * dt + cfg.half_swings * half_period, travel
+    return (steps * dt + ramp_time(cfg, nominal, phi0) + cfg.half_swings * half_period,
+            travel)
 
 
 class ProbeRun:
@@ -401,11 +430,8 @@ class ProbeRun:
             yield float(a), cfg.clamp_force, 1
         for _ in range(round(cfg.settle_s / dt)):
             yield 0.0, cfg.clamp_force, 1
-        force = swing_force(cfg, nominal, first.phi)
-        if needs_kick(cfg, nominal, first.phi):
-            for a in kick(cfg, dt, first.phi):
-                yield float(a), force, 2
-        yield from _loosened_swing(cfg, dt, force)
+        pulses = kick(cfg, dt, first.phi) if needs_kick(cfg, nominal, first.phi) else ()
+        yield from _loosened_swing(cfg, dt, nominal, first, [float(a) for a in pulses])
         for _ in range(round(cfg.settle_s / dt)):
             yield 0.0, cfg.clamp_force, 0
 
@@ -431,25 +457,47 @@ def run_probe(plant: Any, cfg: ProbeConfig, nominal: BarParams,
     return probe.data
 
 
-def _loosened_swing(cfg: ProbeConfig, dt: float, force: float) -> Any:
-    """Part (b): f_N = ``force`` with the pivot still until the last turning point: the
-    moving average of theta_dot changes sign after it has passed ``_TURN_FACTOR`` x
-    ``stuck_rate`` the other way (noise flips it back and forth near a turning point, and
-    through a slow start from near upright; neither counts). A generator of commands
-    (a, f_N, part) sent the sample each led to (:meth:`ProbeRun._commands`)."""
+def _loosened_swing(cfg: ProbeConfig, dt: float, nominal: BarParams, first: Any,
+                    pulses: list[float]) -> Any:
+    """Part (b), pivot still: f_N ramps down from ``clamp_force`` (e-folding
+    ``release_tau_s``) to :func:`swing_bound` of each sensed sample, so the bar breaks
+    away at whatever force its true gamma allows, and the jaws then follow eq. (11) through
+    the swing (at most :func:`swing_peak`, all the swing needs: the old fixed force). The
+    force is found, not sized from bar.yaml's nu: with a stickier bar than bar.yaml's, a
+    force sized for bar.yaml's held it for good (near upright the fixed force must carry
+    the bottom's speed from the start; the bound on the sensed rate rises only with it).
+    ``pulses`` (a kick, near hanging) start once the ramp is down to the bound. The swing
+    ends at the
+    ``half_swings``-th turning point: the moving average of theta_dot changes sign after it
+    has passed ``_TURN_FACTOR`` x ``stuck_rate`` the other way (noise flips it back and
+    forth near a turning point, and through a slow start from near upright; neither
+    counts). A generator of commands (a, f_N, part) sent the sample each led to
+    (:meth:`ProbeRun._commands`)."""
     window = cfg.rate_window
     threshold = _TURN_FACTOR * cfg.stuck_rate
+    decay = math.exp(-dt / cfg.release_tau_s)
     rates: list[float] = []
     turns, still, armed, direction = 0, 0, False, 0.0
+    ramp, kicked, s = cfg.clamp_force, 0, first
+    least, peak = math.inf, swing_peak(cfg, nominal, first.phi)
     for _ in range(round(cfg.swing_timeout_s / dt)):
-        s = yield 0.0, force, 2
+        ramp *= decay
+        a = 0.0
+        if pulses and kicked < len(pulses) and (
+                kicked or ramp <= swing_bound(cfg, nominal, s.phi, s.theta_dot,
+                                              cfg.kick_acceleration)):
+            a, kicked = pulses[kicked], kicked + 1
+        bound = swing_bound(cfg, nominal, s.phi, s.theta_dot, a)
+        force = max(ramp, bound if a else min(bound, peak))
+        least = min(least, force)
+        s = yield a, force, 2
         rates.append(s.theta_dot)
         if len(rates) < window:
             continue
         mean = sum(rates[-window:]) / window
         still = still + 1 if abs(mean) < cfg.stuck_rate and turns else 0
         if still * dt >= cfg.stuck_s:
-            return  # the jaws hold it: more friction than bar.yaml says
+            return  # stuck after a turning point: more friction than bar.yaml says
         sign_now = math.copysign(1.0, mean)
         if abs(mean) >= threshold:
             direction = direction or sign_now
@@ -458,6 +506,9 @@ def _loosened_swing(cfg: ProbeConfig, dt: float, force: float) -> Any:
             turns, armed, direction = turns + 1, False, sign_now
             if turns == cfg.half_swings:
                 return
+    if not direction:
+        raise RuntimeError(f"the bar did not break away in {cfg.swing_timeout_s} s, the grip "
+                           f"down to {least:.2f} N (eq. 11's bound)")
     raise RuntimeError(f"the loosened swing did not make {cfg.half_swings} half-swings in "
                        f"{cfg.swing_timeout_s} s ({turns} turning points)")
 
@@ -571,6 +622,33 @@ def min_turn_gap(nominal: BarParams, dt: float) -> int:
     return max(1, round(0.25 * math.pi * math.sqrt(nominal.pivot_inertia / nominal.mgl) / dt))
 
 
+def breakaway(data: ProbeData, cfg: ProbeConfig) -> int:
+    """The sample at which the loosened bar is first seen moving: the centre of the first
+    ``rate_window``-sample moving average of the sensed theta, after the release, that is
+    off its clamped value (the mean of the last window before the release) by more than
+    :data:`_MOVED_SIGMAS` of that average's noise (the sensor's sigma from the clamped
+    samples, where theta does not move in the jaws; at least :data:`_MOVED_FLOOR` rad).
+
+    Before it the jaws still hold the bar (the grip is ramping down: static friction,
+    gamma, which is not identified), so the fits of part (b) start here, the bar already
+    sliding at the kinetic nu they identify. ValueError if it never moves."""
+    idx = np.flatnonzero(data.swing)
+    if idx.size < 3:
+        raise ValueError("the probe's data hold no loosened swing")
+    w = cfg.rate_window
+    release, end = int(idx[0]), int(idx[-1])
+    theta = np.unwrap(data.theta)
+    clamped = theta[data.clamped]
+    sigma = float(np.std(clamped)) if clamped.size > 1 else 0.0
+    reference = float(np.mean(theta[max(0, release - w):release]))
+    average = np.convolve(theta[release:end + 1], np.ones(w) / w, mode="valid")
+    moved = np.flatnonzero(np.abs(average - reference)
+                           > max(_MOVED_SIGMAS * sigma / math.sqrt(w), _MOVED_FLOOR))
+    if moved.size == 0:
+        raise ValueError("the bar never broke away in the loosened swing")
+    return release + int(moved[0]) + w // 2
+
+
 def swing_windows(data: ProbeData, cfg: ProbeConfig, min_gap: int) -> list[tuple[int, int]]:
     """Sample ranges [i, j] of part (b)'s windows: each half-swing (release, turning points
     of the smoothed theta_dot, re-clamp) split into ``windows_per_half_swing`` pieces.
@@ -578,12 +656,10 @@ def swing_windows(data: ProbeData, cfg: ProbeConfig, min_gap: int) -> list[tuple
     The turning points come from theta by a centred difference over ``rate_window``
     samples (noise-robust; flips within ``min_gap`` samples merged); the friction's sign
     is constant inside each window, and w
-    vanishes at its ends, where a turning point's timing is uncertain.
+    vanishes at its ends, where a turning point's timing is uncertain. The first window
+    starts at :func:`breakaway` (before it the jaws hold the bar).
     """
-    idx = np.flatnonzero(data.swing)
-    if idx.size < 3:
-        raise ValueError("the probe's data hold no loosened swing")
-    start, end = int(idx[0]) - 1, int(idx[-1])  # the release is at rest, from the sample before
+    start, end = breakaway(data, cfg), int(np.flatnonzero(data.swing)[-1])
     phi = np.unwrap(data.theta[start:end + 1])
     half = cfg.rate_window // 2
     rate = np.zeros_like(phi)
@@ -663,15 +739,83 @@ def swing_trajectory(data: ProbeData, span: tuple[int, int], beta: tuple[float, 
     return out
 
 
-def _model_jacobian(residual: Callable[[np.ndarray], np.ndarray], p: np.ndarray,
-                    r: np.ndarray) -> np.ndarray:
-    """d model / d p by forward differences (residual = data - model)."""
-    jac = np.empty((r.size, p.size))
-    for k in range(p.size):
-        dp = np.zeros_like(p)
-        dp[k] = _FIT_STEP * max(abs(p[k]), 1e-3)
-        jac[:, k] = (r - residual(p + dp)) / dp[k]
-    return jac
+def swing_sensitivity(data: ProbeData, span: tuple[int, int], beta: tuple[float, float],
+                      start: tuple[float, float], gravity: float, substeps: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`swing_trajectory` (the same steps, the same phi) and, in the same pass, its
+    Jacobian d phi / d (beta_1, beta_2, phi_0, phi_dot_0) by the sensitivity equations of
+    those steps (forward mode: each step's derivative carried along; held at rest, the
+    rate's is 0). One pass instead of the 1 + 4 trajectories of forward differences: the
+    fit's cost (issue 13: it runs before every regrasp) is mostly this loop."""
+    b1, b2 = beta
+    i, j = span
+    h = data.dt / substeps
+    phi, rate = start
+    n = j - i + 1
+    out, jac = np.empty(n), np.zeros((n, 4))
+    out[0] = phi
+    jac[0, 2] = 1.0
+    sp0, sp1, sp2, sp3 = 0.0, 0.0, 1.0, 0.0  # d phi / d p
+    sr0, sr1, sr2, sr3 = 0.0, 0.0, 0.0, 1.0  # d rate / d p
+    a_all, f_all = data.a.tolist(), data.f_n.tolist()
+    sin, cos, copysign = math.sin, math.cos, math.copysign
+    for k in range(i + 1, j + 1):
+        a, f2 = a_all[k], 2.0 * f_all[k]
+        drag = b2 * f2
+        for _ in range(substeps):
+            s_, c_ = sin(phi), cos(phi)
+            torque = gravity * s_ - a * c_
+            drive = b1 * torque
+            if rate == 0.0 and abs(drive) <= drag:
+                sr0 = sr1 = sr2 = sr3 = 0.0  # held: the rate stays 0 whatever p
+                continue
+            sign = copysign(1.0, rate if rate else drive)
+            stiff = b1 * (gravity * c_ + a * s_)  # d drive / d phi
+            # d acc / d p = stiff d phi / d p + (torque, -sign 2 f_N, 0, 0)
+            da0, da1 = stiff * sp0 + torque, stiff * sp1 - sign * f2
+            da2, da3 = stiff * sp2, stiff * sp3
+            new = rate + h * (drive - sign * drag)
+            n0, n1, n2, n3 = sr0 + h * da0, sr1 + h * da1, sr2 + h * da2, sr3 + h * da3
+            if new * rate < 0.0:  # the turning point inside the substep (swing_trajectory)
+                after = drive - copysign(drag, new)
+                if after * new > 0.0:
+                    gap = new - rate
+                    rest = h * new / gap
+                    q = h / (gap * gap)  # d rest = q (new d rate - rate d new)
+                    sign2 = copysign(1.0, new)
+                    dr0 = q * (new * sr0 - rate * n0)
+                    dr1 = q * (new * sr1 - rate * n1)
+                    dr2 = q * (new * sr2 - rate * n2)
+                    dr3 = q * (new * sr3 - rate * n3)
+                    # d after = stiff d phi / d p + (torque, -sign2 2 f_N, 0, 0)
+                    n0 = dr0 * after + rest * (stiff * sp0 + torque)
+                    n1 = dr1 * after + rest * (stiff * sp1 - sign2 * f2)
+                    n2 = dr2 * after + rest * stiff * sp2
+                    n3 = dr3 * after + rest * stiff * sp3
+                    new = rest * after
+                else:
+                    new, n0, n1, n2, n3 = 0.0, 0.0, 0.0, 0.0, 0.0
+            rate, sr0, sr1, sr2, sr3 = new, n0, n1, n2, n3
+            phi += h * rate
+            sp0, sp1, sp2, sp3 = sp0 + h * sr0, sp1 + h * sr1, sp2 + h * sr2, sp3 + h * sr3
+        out[k - i] = phi
+        jac[k - i] = (sp0, sp1, sp2, sp3)
+    return out, jac
+
+
+def _swing_start(data: ProbeData, cfg: ProbeConfig, nominal: BarParams) -> np.ndarray:
+    """Where the output-error fit starts: the linear fit's (beta_1, beta_2), or bar.yaml's
+    when that fit cannot be made (too few windows: a short, kicked swing) or is not
+    physical (beta <= 0). From a negative beta_2 (a kicked swing's windows, seen on the
+    paper's bar 5 deg from hanging) Gauss-Newton converged to -nu: the model's friction
+    term is odd in beta_2 through the rate's sign, a second minimum on the wrong side."""
+    try:
+        beta = fit_swing_windows(data, cfg, nominal).x
+    except ValueError:
+        beta = np.zeros(2)
+    if not np.all(beta > 0.0):
+        beta = np.array([nominal.mass * nominal.com_offset, nominal.nu]) / nominal.pivot_inertia
+    return beta
 
 
 def fit_swing(data: ProbeData, cfg: ProbeConfig, nominal: BarParams,
@@ -680,45 +824,42 @@ def fit_swing(data: ProbeData, cfg: ProbeConfig, nominal: BarParams,
 
     The linear fit (:func:`fit_swing_windows`) starts a Gauss-Newton output-error fit of
     (beta_1, beta_2, and phi, phi_dot where the fit starts) to the measured phi
-    (:func:`swing_trajectory`), whose
+    (:func:`swing_trajectory`; its Jacobian from :func:`swing_sensitivity`), whose
     residuals are the sensor's white noise: the phase of the whole swing constrains
     beta_1 (the frequency) far better than windows of one half-swing can (for the paper's
     bar at 0.5 deg of noise, ~10 x smaller sigma). Its covariance is s^2 (J^T J)^-1 of the
     residuals, the (beta_1, beta_2) block returned.
     """
-    swing = np.flatnonzero(data.swing)
     end = swing_windows(data, cfg, min_turn_gap(nominal, data.dt))[-1][1]
-    # From the first sample after which the grip's force has settled (at once here; a
-    # lagging gripper breaks the bar away at gamma, which is not identified), with the bar's
-    # angle and rate there free: the release's timing does not bias the frequency.
-    settled = data.f_n[swing] <= _SETTLED * float(np.median(data.f_n[swing]))
-    begin = int(swing[np.argmax(settled)]) - 1
+    # From the breakaway (the grip ramps down until the bar slides: before it, static
+    # friction, gamma, which is not identified), with the bar's angle and rate there free:
+    # the release's timing does not bias the frequency.
+    begin = breakaway(data, cfg)
     span = (begin, end)
     phi_all = np.unwrap(data.theta) + data.psi
     measured = phi_all[begin:end + 1]
     ahead = np.arange(_SLOPE_SAMPLES) * data.dt
     rate0, phi0 = np.polyfit(ahead, measured[:_SLOPE_SAMPLES], 1)
-    linear = fit_swing_windows(data, cfg, nominal)
-    p = np.array([*linear.x, phi0, rate0])
+    p = np.array([*_swing_start(data, cfg, nominal), phi0, rate0])
 
-    def residual(params: np.ndarray) -> np.ndarray:
-        return measured - swing_trajectory(data, span, (params[0], params[1]),
-                                           (params[2], params[3]), nominal.gravity, substeps)
+    def model(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(residual data - model, d model / d params) at ``params``."""
+        phi, jac = swing_sensitivity(data, span, (params[0], params[1]),
+                                     (params[2], params[3]), nominal.gravity, substeps)
+        return measured - phi, jac
 
-    r = residual(p)
-    jac = _model_jacobian(residual, p, r)
+    r, jac = model(p)
     for _ in range(iterations):
         step = np.linalg.lstsq(jac, r, rcond=None)[0]  # jac: of the model, r = data - model
         for _halving in range(10):  # a step that does not lower the RSS is halved
-            trial = residual(p + step)
+            trial, trial_jac = model(p + step)
             if trial @ trial <= r @ r:
                 break
             step = 0.5 * step
         else:
             break
-        p, r = p + step, trial
-        jac = _model_jacobian(residual, p, r)
-        if np.all(np.abs(step) <= 1e-9 * np.maximum(np.abs(p), 1e-3)):
+        p, r, jac = p + step, trial, trial_jac
+        if np.all(np.abs(step) <= _FIT_TOL * np.maximum(np.abs(p), 1e-3)):
             break
     # A swing that starts held (a lagging gripper's force settled while the jaws still hold
     # the bar, e.g. near upright) starts at rest: the model's friction stops any small start
@@ -758,6 +899,17 @@ def combine(clamped: Fit, swing: Fit) -> tuple[np.ndarray, np.ndarray]:
     return value, np.sqrt(np.diag(jac @ cov @ jac.T))
 
 
+def physical(value: np.ndarray) -> None:
+    """Refuse a fit (``combine``'s m, I, l, nu, I_p, ...) that is not a bar: m, I, l, nu
+    and I_p finite and > 0. ValueError naming each bad value: such a fit is never used
+    (I = I_p - (m l)^2 / m is a small difference, so a poor swing can give I <= 0)."""
+    names = ("m", "I", "l", "nu", "I_p")
+    bad = [f"{n} = {v:.4g}" for n, v in zip(names, value, strict=False)
+           if not (math.isfinite(v) and v > 0.0)]
+    if bad:
+        raise ValueError(f"the fit is not a physical bar ({', '.join(bad)}): not used")
+
+
 def identify(arm: arm_model.ArmModel, data: ProbeData, cfg: ProbeConfig,
              nominal: BarParams) -> Identified:
     """Both parts' fits, combined (module doc). ``arm``: the model whose arm bodies are the
@@ -765,6 +917,7 @@ def identify(arm: arm_model.ArmModel, data: ProbeData, cfg: ProbeConfig,
     for telling turning points from noise)."""
     clamped, swing = fit_clamped(arm, data), fit_swing(data, cfg, nominal)
     value, sigma = combine(clamped, swing)
+    physical(value)
     est = [Estimate(float(v), float(s)) for v, s in zip(value, sigma, strict=True)]
     return Identified(*est, probe_time_s=data.duration, probe_travel_m=data.travel,
                       residual_rms=(clamped.rms, swing.rms))
