@@ -80,3 +80,17 @@ def set_parameter(node, target: str, name: str, value) -> tuple[bool, str]:
         return result.successful, result.reason
     finally:
         node.destroy_client(client)
+
+
+def answer_census(graph: Graph | Path) -> str:
+    """What the graph's supervisor log says of the answers it sent, for a crowd test's
+    failure message: the busy refusals (a lost request if fewer than asked) and the answers
+    sent before the asking client's reply path was known. ``graph``: a running graph, or
+    its supervisor's log once it is stopped."""
+    if isinstance(graph, Graph):
+        graph = next(p for p in graph.processes if p.name == "supervisor").log_path
+    log = graph.read_text()
+    return (f"the supervisor refused {log.count('refusing a regrasp request')}, and "
+            f"{log.count('reply reader(s) known')} answer(s) went before the reply path "
+            "was known")
+

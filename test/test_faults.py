@@ -23,7 +23,7 @@ import rclpy
 from bag_checks import assert_finalised, bag_metadata
 from conftest import ROOT, graph_census, private_domain, ros_env
 from graph import Graph
-from graph_helpers import regrasp, start_graph
+from graph_helpers import answer_census, regrasp, start_graph
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
@@ -271,13 +271,15 @@ def test_twenty_clients_at_once_one_is_accepted(tmp_path: Path) -> None:
     # clients, and no ghost of a node some other test killed.
     env = ros_env(ROS_DOMAIN_ID=private_domain())
     graph = start_graph(tmp_path, env=env)
+    log = next(p for p in graph.processes if p.name == "supervisor").log_path
     try:
         done = subprocess.run([sys.executable, str(ROOT / "test" / "peers" / "crowd.py"), "20"],
                               cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     finally:
         graph.stop()
     results = json.loads(done.stdout.strip().splitlines()[-1])
-    assert None not in results, f"{results.count(None)} of 20 got no answer: deadlock?"
+    assert None not in results, (f"{results.count(None)} of 20 got no answer: deadlock? "
+                                 f"{answer_census(log)}")
     accepted = [r for r in results if r["final_phase"] != "REJECTED"]
     refused = [r for r in results if r["final_phase"] == "REJECTED"]
     assert len(accepted) == 1 and accepted[0]["success"], accepted

@@ -21,7 +21,7 @@ import rclpy
 from action_msgs.msg import GoalStatus
 from conftest import ROOT, ros_env, wait_for
 from graph import Graph
-from graph_helpers import regrasp, set_parameter
+from graph_helpers import answer_census, regrasp, set_parameter
 from peers.fake_cell import FakeCell, Script, catch_time
 from rclpy.action import ActionClient
 
@@ -233,10 +233,7 @@ def test_twenty_clients_at_once_one_is_accepted_and_nineteen_are_busy(
                            "20"], cwd=ROOT, env=ros_env(), capture_output=True, text=True,
                           timeout=300)
     results = json.loads(done.stdout.strip().splitlines()[-1])
-    log = supervisor.processes[0].log_path.read_text()
-    assert None not in results, (
-        f"{results.count(None)} of 20 got no answer; the supervisor refused "
-        f"{log.count('refusing a regrasp request')} (lost requests if fewer than 19), and "
-        f"{log.count('reply reader(s) known')} answer(s) went before the reply path was known")
+    assert None not in results, (f"{results.count(None)} of 20 got no answer; "
+                                 f"{answer_census(supervisor)}")
     reasons = sorted(r["reason"] for r in results)
     assert reasons == ["BUSY"] * 19 + ["NONE"], reasons
