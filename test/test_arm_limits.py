@@ -96,6 +96,20 @@ def test_tabulated_torques_equal_rnea_of_the_full_model(arm, env, held) -> None:
         assert np.allclose(got, expected, rtol=1e-3, atol=2e-3), (got, expected)
 
 
+def test_row_is_the_linear_interpolation_of_the_table_clamped_at_the_ends(env) -> None:
+    table = env._rows
+    dx = (env.x_max - env.x_min) / (len(table) - 1)
+    for k, f in ((0, 0.0), (3, 0.25), (len(table) // 2, 0.5), (len(table) - 2, 0.9)):
+        got = env.row(env.x_min + (k + f) * dx)
+        u = (env.x_min + (k + f) * dx - env.x_min) / (env.x_max - env.x_min) * (len(table) - 1)
+        i, w = int(u), u - int(u)
+        assert got == [p + w * (q - p) for p, q in zip(table[i], table[i + 1], strict=True)]
+        assert got == pytest.approx([p + f * (q - p) for p, q in zip(table[k], table[k + 1],
+                                                                      strict=True)])
+    assert env.row(env.x_min - 1.0) == table[0]
+    assert env.row(env.x_max + 1.0) == table[-1]
+
+
 def test_accel_interval_keeps_every_torque_within_the_fraction(env) -> None:
     row = env.row(0.6)
     alpha, beta = env.torque_affine(row, 0.5, BAR, 1.0, 2.0, 0.05)

@@ -140,16 +140,19 @@ class ArmLimiter:
         self.x += 0.5 * (self._v + v) * self.period * periods
         self._v = v
 
-    def _cap(self, curve: list[float], x: float) -> float:
+    def _caps(self, x: float) -> tuple[float, float]:
+        """Both stop curves at ``x`` (linear between grid points, clamped at the ends): one
+        grid lookup for the two, as the projection always needs both."""
+        up, down = self._up, self._down
         u = (x - self.env.x_min) * self._scale
-        n = len(curve) - 1
+        n = len(up) - 1
         if u <= 0.0:
-            return curve[0]
+            return up[0], down[0]
         if u >= n:
-            return curve[n]
+            return up[n], down[n]
         i = int(u)
         f = u - i
-        return curve[i] + f * (curve[i + 1] - curve[i])
+        return up[i] + f * (up[i + 1] - up[i]), down[i] + f * (down[i + 1] - down[i])
 
     def limit(self, a: float, v: float, phi: float, phi_dot: float,
               friction: float | None) -> float:
@@ -198,8 +201,9 @@ class ArmLimiter:
         here = self.speed_margin * min(vl[0] / max(abs(row[0]), 1e-9),
                                        vl[1] / max(abs(row[1]), 1e-9),
                                        vl[2] / max(abs(row[2]), 1e-9))
-        hi_v = (min(self._cap(self._up, xn), here) - v) / dt
-        lo_v = (-min(self._cap(self._down, xn), here) - v) / dt
+        cap_up, cap_down = self._caps(xn)
+        hi_v = (min(cap_up, here) - v) / dt
+        lo_v = (-min(cap_down, here) - v) / dt
         alpha, beta = env.torque_affine(row, v, self.bar, phi, phi_dot, friction)
         lo_t, hi_t, j_lo, j_hi = env.accel_interval(alpha, beta, self.effort_margin)
         lo, hi = max(lo_v, lo_t), min(hi_v, hi_t)

@@ -32,6 +32,7 @@ while never exceeding ``fraction * v_max``: a backward pass from the window's en
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -105,8 +106,9 @@ class Envelope:
             return rows[n]
         i = int(u)
         f = u - i
-        r0, r1 = rows[i], rows[i + 1]
-        return [p + f * (q - p) for p, q in zip(r0, r1, strict=True)]
+        # p + f (q - p) with q - p tabulated (__post_init__): the same floats, one
+        # subtraction fewer per value (the controller interpolates ~20 rows a period).
+        return [p + f * d for p, d in zip(rows[i], self._steps[i], strict=True)]
 
     def at(self, x: float) -> Posture:
         r = self.row(x)
@@ -144,12 +146,14 @@ class Envelope:
         # moment on the bar: tau_b = I_p phi_dd - m l (g sin phi - a cos phi)
         tb1, tb0 = ip * p1 + m * l * cs, ip * p0 - m * l * g * sn
         v2 = v * v
-        alpha, beta = [], []
-        for i in range(3):
-            jx, jz = row[_JX + i], row[_JZ + i]
-            alpha.append(row[_A + i] + jx * fx1 + jz * fz1 + tb1)
-            beta.append(row[_B + i] * v2 + row[_G + i] + jx * fx0 + jz * fz0 + tb0)
-        return alpha, beta
+        # The three joints written out (A_i + Jx_i fx1 + Jz_i fz1 + tb1, ...): a loop with
+        # appends cost as much as the arithmetic, at ~20 calls per control period.
+        a0, a1, a2, b0, b1, b2, g0, g1, g2, x0, x1, x2, z0, z1, z2 = row[_A:_JZ + 3]
+        return ([a0 + x0 * fx1 + z0 * fz1 + tb1, a1 + x1 * fx1 + z1 * fz1 + tb1,
+                 a2 + x2 * fx1 + z2 * fz1 + tb1],
+                [b0 * v2 + g0 + x0 * fx0 + z0 * fz0 + tb0,
+                 b1 * v2 + g1 + x1 * fx0 + z1 * fz0 + tb0,
+                 b2 * v2 + g2 + x2 * fx0 + z2 * fz0 + tb0])
 
     def torques(self, x: float, v: float, a: float, bar: BarParams, phi: float,
                 phi_dot: float, friction: float | None) -> list[float]:
@@ -184,6 +188,9 @@ class Envelope:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_limits", [float(x) for x in self.effort_limit])
+        rows = self._rows
+        object.__setattr__(self, "_steps", [[q - p for p, q in zip(r0, r1, strict=True)]
+                                            for r0, r1 in itertools.pairwise(rows)])
 
     def stop_caps(self, fraction: float, decel: np.ndarray | float
                   ) -> tuple[np.ndarray, np.ndarray]:
