@@ -24,7 +24,11 @@ import pytest
 from swingup_controller import grip
 from swingup_controller.algorithm import RegraspGoal
 from swingup_controller.config import ControllerConfig
-from swingup_controller.grip_ahead import ForceModel, bleed_command, required_command
+from swingup_controller.grip_ahead import (
+    ForceModel,
+    bleed_command,
+    required_command,
+)
 from swingup_controller.rollout import run
 from swingup_core.bar import BarParams, angular_acceleration
 from swingup_core.friction import kinetic_torque
@@ -145,6 +149,28 @@ def test_on_a_recorded_profile_the_actual_force_stays_above_eq11() -> None:
     # today's command, this step's eq. (11) force, falls short through the same gripper
     late = _actual_over(bounds, tau, delay, start)
     assert min(y / b for y, b in zip(late[d:], bounds[d:], strict=False)) < 0.9
+
+
+def test_the_required_command_is_the_lag_inverted_at_each_sample() -> None:
+    """u = y_d + (B_j - y_d) / (1 - exp(-s_j / tau)) at s_j = j step - lead, the largest
+    over the samples after t + d, written out here; the model keeps the inverse per
+    (samples, step, lead), so leads asked in turn must each get their own."""
+    model = ForceModel(0.01, 0.004, DT, 20.0)
+    for u in (30.0, 10.0, 40.0):
+        model.commit(u)
+    y_d, step = model.at_effect(), 3 * DT
+    bounds = [25.0 + 15.0 * math.sin(0.9 * j) for j in range(14)]
+
+    def written_out(lead: float) -> float:
+        return max([0.0] + [y_d + (b - y_d) / (1.0 - math.exp(-(j * step - lead) / 0.01))
+                            for j, b in enumerate(bounds) if j * step - lead > 1e-12])
+
+    for _ in range(2):  # the second pass reads the kept inverses
+        for lead in (0.0, DT, 2 * DT, 3 * DT, 7 * DT):
+            assert required_command(model, bounds, step, lead) == pytest.approx(
+                written_out(lead), rel=1e-12)
+    # the first sample reached is the one just after t + d: a lead of a whole stride skips j=1
+    assert len(model.lag_gains(len(bounds), step, step)) == len(bounds) - 2
 
 
 def test_the_bleed_counts_the_force_already_on_its_way() -> None:

@@ -65,6 +65,8 @@ class ForceModel:
         self.alpha = math.exp(-period / tau) if tau > 0.0 else 0.0
         # Mean over a period of the deviation from the input, per unit of the starting one.
         self._mean = tau / period * (1.0 - self.alpha) if tau > 0.0 else 0.0
+        self._window: tuple[int, int, int] | None = None  # window(self), once
+        self._gains: dict[tuple[int, float, float], list[tuple[int, float]]] = {}
         self.reset(initial)
 
     @property
@@ -112,6 +114,24 @@ class ForceModel:
         itself with the paper's gripper): what the jaws press while it runs."""
         return self._lag.mean
 
+    def lag_gains(self, n: int, step: float, lead: float) -> list[tuple[int, float]]:
+        """(j, 1 / (1 - exp(-s_j / tau))) for the samples j = 1 .. n - 1 at
+        s_j = j step - lead > 0 s after t + d (1 with no lag): :func:`required_command`'s
+        inverse of the lag, the same few (n, step, lead) every period, so kept."""
+        key = (n, step, lead)
+        gains = self._gains.get(key)
+        if gains is None:
+            tau = self.tau
+            gains = []
+            for j in range(1, n):
+                s_j = j * step - lead
+                if s_j > 1e-12:
+                    gains.append((j, 1.0 / (1.0 - math.exp(-s_j / tau)) if tau > 0.0 else 1.0))
+            if len(self._gains) >= 256:  # bounded (the leads are few: one per age)
+                self._gains.clear()
+            self._gains[key] = gains
+        return gains
+
     def commit(self, command: float) -> None:
         """The command sent for the coming period (one call per control period)."""
         if self._pending:
@@ -135,14 +155,12 @@ def required_command(model: ForceModel, bounds: list[float], step: float,
     window; not clipped to the gripper's range. Planned again every period (a receding
     horizon), so only its first period is ever sent.
     """
-    y_d, tau = model.at_effect(), model.tau
+    y_d = model.at_effect()
     need = 0.0
-    for j in range(1, len(bounds)):
-        s_j = j * step - lead
-        if s_j <= 1e-12:
-            continue
-        gain = 1.0 / (1.0 - math.exp(-s_j / tau)) if tau > 0.0 else 1.0
-        need = max(need, y_d + (bounds[j] - y_d) * gain)
+    for j, gain in model.lag_gains(len(bounds), step, lead):
+        u = y_d + (bounds[j] - y_d) * gain
+        if u > need:  # max(need, u), without the call
+            need = u
     return need
 
 
@@ -227,8 +245,12 @@ def window(model: ForceModel) -> tuple[int, int, int]:
 
     The rollout reaches t + d + 3 tau + one period in at most :data:`MAX_SAMPLES` samples,
     plus one stride: it is read until a stride old (``RegraspController._planned_force``).
+    Computed once per model (it is read every period).
     """
+    if model._window is not None:
+        return model._window
     span = model.delay_steps + math.ceil(WINDOW_TAUS * model.tau / model.period - 1e-9) + 1
     stride = max(1, math.ceil(span / MAX_SAMPLES))
     samples = math.ceil((span + stride - 1) / stride)
-    return stride, samples, model.delay_steps // stride
+    model._window = (stride, samples, model.delay_steps // stride)
+    return model._window
