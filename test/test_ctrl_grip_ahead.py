@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import math
 
 import pytest
@@ -27,6 +28,7 @@ from swingup_controller.config import ControllerConfig
 from swingup_controller.grip_ahead import (
     ForceModel,
     bleed_command,
+    look_ahead,
     required_command,
 )
 from swingup_controller.rollout import run
@@ -171,6 +173,20 @@ def test_the_required_command_is_the_lag_inverted_at_each_sample() -> None:
                 written_out(lead), rel=1e-12)
     # the first sample reached is the one just after t + d: a lead of a whole stride skips j=1
     assert len(model.lag_gains(len(bounds), step, step)) == len(bounds) - 2
+
+
+def test_the_look_aheads_bound_is_eq11_of_each_sample() -> None:
+    """Each sample's bound of ``look_ahead`` is ``grip.swing_force`` (one substitution from
+    the rollout's force) at that sample's state and acceleration, exactly, and the rollout
+    follows eq. (3) under that force's friction."""
+    force, step = 12.0, 3 * DT
+    rows = look_ahead(BAR, 2.4, -3.0, 0.5, 0.2, lambda t, phi, w, x, v: 20.0 * math.cos(phi),
+                      force, step, 12, True, 1.1, 100.0)
+    for (phi, w, a, bound), (phi1, w1, _, _) in itertools.pairwise(rows):
+        assert bound == grip.swing_force(BAR, phi, w, a, True, 1.1, force, 100.0, iterations=1)
+        phi_ddot = angular_acceleration(BAR, phi, a, kinetic_torque(BAR.nu, force, w))
+        assert w1 == pytest.approx(w + phi_ddot * step, rel=1e-12)
+        assert phi1 == pytest.approx(phi + w1 * step, rel=1e-12)
 
 
 def test_the_bleed_counts_the_force_already_on_its_way() -> None:

@@ -54,6 +54,13 @@ def swing_force(
     return min(force, limit)
 
 
+def slip_force(bar: BarParams, phi: float, phi_dot: float, phi_ddot: float, a: float,
+               physical: bool, margin: float, limit: float) -> float:
+    """Eq. (11) at a known phi_ddot: margin ||F|| / mu, at most ``limit``, per jaw, N (one
+    substitution of :func:`swing_force`, for a caller that has eq. 3's phi_ddot already)."""
+    return min(margin * grip_force(bar, phi, phi_dot, phi_ddot, a, physical), limit)
+
+
 def clamp_force(
     bar: BarParams, phi: float, accels: tuple[float, ...], margin: float, physical: bool,
     limit: float,

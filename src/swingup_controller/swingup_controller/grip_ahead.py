@@ -225,14 +225,19 @@ def look_ahead(bar: BarParams, phi: float, phi_dot: float, x: float, v: float,
     t = 0.0
     for _ in range(samples + 1):
         a = accel(t, phi, phi_dot, x, v)
-        bound = grip.swing_force(bar, phi, phi_dot, a, physical, margin, force, limit,
-                                 iterations=1)
+        # eq. (3) once for the bound and the step: what grip.swing_force(..., force,
+        # iterations=1) computes (its friction is that of max(force, 0), i.e. force's).
+        phi_ddot = angular_acceleration(bar, phi, a, kinetic_torque(bar.nu, force, phi_dot))
+        if force >= 0.0:
+            bound = grip.slip_force(bar, phi, phi_dot, phi_ddot, a, physical, margin, limit)
+        else:
+            bound = grip.swing_force(bar, phi, phi_dot, a, physical, margin, force, limit,
+                                     iterations=1)
         if abs(a) > reach:
             bound = max(bound, grip.swing_force(bar, phi, phi_dot, math.copysign(reach, a),
                                                 physical, margin, force, limit, iterations=1))
         out.append((phi, phi_dot, a, bound))
-        tau = kinetic_torque(bar.nu, force, phi_dot)
-        phi_dot += angular_acceleration(bar, phi, a, tau) * step
+        phi_dot += phi_ddot * step
         phi += phi_dot * step
         v += a * step
         x += v * step
