@@ -23,7 +23,7 @@ import math
 import pytest
 
 from swingup_controller import grip
-from swingup_controller.algorithm import RegraspGoal
+from swingup_controller.algorithm import RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
 from swingup_controller.grip_ahead import (
     ForceModel,
@@ -226,3 +226,35 @@ def test_the_paper_cases_succeed_through_the_gripper(theta_o: float, theta_d: fl
     assert row["outcome"] == "success", row["reason"]
     assert abs(row["final_error_deg"]) <= 0.5
     assert row["linear_slip_steps"] == 0 and row["min_grip_ratio"] > 1.0
+
+
+def test_the_catch_ahead_answers_as_a_fresh_controller_whatever_it_tried_before() -> None:
+    """Line 11 ahead of the gripper: the rolled-forward state enters the ellipse within
+    d + tau of now. The controller skips the segments of this rollout it found outside by
+    more than the goal has moved since; its answers must be a fresh controller's, for a
+    reach that grows step by step and for a goal that changes or jitters (phi_d follows
+    the measured pitch)."""
+    cfg = ControllerConfig()
+    rows = [(2.0 + 0.01 * k, 0.1, 0.0, 0.0) for k in range(14)]  # 0.01 rad a sample
+
+    def controller() -> RegraspController:
+        ctl = RegraspController(BAR, cfg)
+        ctl._ahead, ctl._ahead_t = rows, 0.0
+        return ctl
+
+    kept = controller()
+    seen = []
+    for phi_d in (2.155, 2.015, 2.055, 2.095):
+        for k in range(6):
+            t = k * cfg.control_period_s
+            got = kept._catch_ahead(t, phi_d)
+            assert got == controller()._catch_ahead(t, phi_d), (phi_d, t)
+            seen.append(got)
+    # 2.055 rad lies on the sixth segment: reached once d + tau + t spans six samples
+    assert seen[12:18] == [False, False, True, True, True, True]
+    assert seen[6:12] == [True] * 6 and not any(seen[:6]) and not any(seen[18:])
+    # the goal jitters with the measured pitch (~1e-15 rad): the same answers
+    for phi_d in (2.055 + 1e-15, 2.055 - 2e-15, 2.0551, 2.015 + 1e-15):
+        for k in range(6):
+            t = k * cfg.control_period_s
+            assert kept._catch_ahead(t, phi_d) == controller()._catch_ahead(t, phi_d)

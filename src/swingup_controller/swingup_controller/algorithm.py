@@ -64,7 +64,6 @@ commands are exactly the bar file's.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -120,6 +119,9 @@ RELEASE_DRAG = 0.25
 #: Free-running: periods a command may act beyond its period and the measured lead (the lead
 #: is a mean; an answer later than it holds the command that much longer), 1.
 FREE_RUNNING_SLACK = 2  # 1 still met the elbow's limit x1.0003 on the graph at 500 Hz
+#: Rounding slack of the catch-ahead's ellipse test, rad: far above its arithmetic's
+#: (~1e-15), far below the tolerance (5e-3). Only skipping a segment reads it.
+CATCH_SLACK = 1e-9
 
 
 class Phase(IntEnum):
@@ -287,6 +289,9 @@ class RegraspController:
         self._ahead: list[tuple[float, float, float, float]] = []
         self._ahead_t = math.nan  # ... made at this time, s ...
         self._ahead_reach = math.inf  # ... for this shortfall of the arm (_arm_reach)
+        # (rollout, [(phi_d, room)] per segment): how far outside the goal ellipse each
+        # segment tried was, for that goal (_catch_ahead)
+        self._outside: tuple[list, list[tuple[float, float]]] | None = None
         self._phi_d = self._e_goal = math.nan
 
     # -- commands from outside -----------------------------------------------------------
@@ -898,15 +903,37 @@ class RegraspController:
         # the rollout's samples count from its own time (_planned_force): d + tau from t
         reach = model.delay + model.tau + (t - self._ahead_t)
         lead = math.ceil(reach / (stride * period) - 1e-9)
-        w, eps2 = cfg.velocity_weight_s, self._tolerance * self._tolerance
-        for (p0, v0, _, _), (p1, v1, _, _) in itertools.pairwise(rows[:lead + 1]):
+        w, eps = cfg.velocity_weight_s, self._tolerance
+        eps2 = eps * eps
+        # A segment found outside by ``room`` rad at a goal phi_ref is not tried again while
+        # the goal has moved by less (phi_d follows the measured pitch, which jitters by
+        # ~1e-15 rad): the distance to a segment is 1-Lipschitz in a shift of the goal
+        # along phi, so it is still outside, and the answer is the test's (CATCH_SLACK
+        # covers the test's rounding). The reach grows by a period a step, so each step
+        # adds at most one segment to try.
+        known = self._outside
+        if known is None or known[0] is not rows:
+            known = self._outside = (rows, [])
+        clear = known[1]
+        for k in range(min(lead, len(rows) - 1)):
+            if k < len(clear):
+                ref, room = clear[k]
+                if room > abs(phi_d - ref) + CATCH_SLACK:
+                    continue
+            (p0, v0, _, _), (p1, v1, _, _) = rows[k], rows[k + 1]
             e0, de = wrap(p0 - phi_d), wrap(p1 - p0)
             w0, dw = w * v0, w * (v1 - v0)
             span = de * de + dw * dw
             s = min(1.0, max(0.0, -(e0 * de + w0 * dw) / span)) if span > 0.0 else 0.0
             e, ww = e0 + s * de, w0 + s * dw
-            if e * e + ww * ww <= eps2:
+            d2 = e * e + ww * ww
+            if d2 <= eps2:
                 return True
+            entry = (phi_d, math.sqrt(d2) - eps)
+            if k < len(clear):
+                clear[k] = entry
+            else:
+                clear.append(entry)
         return False
 
     def _enter_catch(self, state: PlantState, phi_d: float) -> Command:
