@@ -19,6 +19,7 @@ Conventions (the paper's, mapped onto the simulator's world frame):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,12 +57,14 @@ class BarParams:
                 f"kinetic one nu ({self.nu})"
             )
 
-    @property
+    # Cached on the (frozen) instance: the control step reads these ~35 times a period
+    # through eqs. (3), (12) and the look-ahead; a property call each time cost ~3 % of it.
+    @functools.cached_property
     def pivot_inertia(self) -> float:
         """I + m l^2: inertia about the pivot, the coefficient of phi_ddot in eq. (3)."""
         return self.inertia_com + self.mass * self.com_offset**2
 
-    @property
+    @functools.cached_property
     def mgl(self) -> float:
         """m g l (N m): the gravity torque scale and half the energy range of eq. (12)."""
         return self.mass * self.gravity * self.com_offset
