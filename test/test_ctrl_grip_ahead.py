@@ -17,14 +17,20 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import math
 
 import pytest
 
 from swingup_controller import grip
-from swingup_controller.algorithm import RegraspGoal
+from swingup_controller.algorithm import RegraspController, RegraspGoal
 from swingup_controller.config import ControllerConfig
-from swingup_controller.grip_ahead import ForceModel, bleed_command, required_command
+from swingup_controller.grip_ahead import (
+    ForceModel,
+    bleed_command,
+    look_ahead,
+    required_command,
+)
 from swingup_controller.rollout import run
 from swingup_core.bar import BarParams, angular_acceleration
 from swingup_core.friction import kinetic_torque
@@ -147,6 +153,42 @@ def test_on_a_recorded_profile_the_actual_force_stays_above_eq11() -> None:
     assert min(y / b for y, b in zip(late[d:], bounds[d:], strict=False)) < 0.9
 
 
+def test_the_required_command_is_the_lag_inverted_at_each_sample() -> None:
+    """u = y_d + (B_j - y_d) / (1 - exp(-s_j / tau)) at s_j = j step - lead, the largest
+    over the samples after t + d, written out here; the model keeps the inverse per
+    (samples, step, lead), so leads asked in turn must each get their own."""
+    model = ForceModel(0.01, 0.004, DT, 20.0)
+    for u in (30.0, 10.0, 40.0):
+        model.commit(u)
+    y_d, step = model.at_effect(), 3 * DT
+    bounds = [25.0 + 15.0 * math.sin(0.9 * j) for j in range(14)]
+
+    def written_out(lead: float) -> float:
+        return max([0.0] + [y_d + (b - y_d) / (1.0 - math.exp(-(j * step - lead) / 0.01))
+                            for j, b in enumerate(bounds) if j * step - lead > 1e-12])
+
+    for _ in range(2):  # the second pass reads the kept inverses
+        for lead in (0.0, DT, 2 * DT, 3 * DT, 7 * DT):
+            assert required_command(model, bounds, step, lead) == pytest.approx(
+                written_out(lead), rel=1e-12)
+    # the first sample reached is the one just after t + d: a lead of a whole stride skips j=1
+    assert len(model.lag_gains(len(bounds), step, step)) == len(bounds) - 2
+
+
+def test_the_look_aheads_bound_is_eq11_of_each_sample() -> None:
+    """Each sample's bound of ``look_ahead`` is ``grip.swing_force`` (one substitution from
+    the rollout's force) at that sample's state and acceleration, exactly, and the rollout
+    follows eq. (3) under that force's friction."""
+    force, step = 12.0, 3 * DT
+    rows = look_ahead(BAR, 2.4, -3.0, 0.5, 0.2, lambda t, phi, w, x, v: 20.0 * math.cos(phi),
+                      force, step, 12, True, 1.1, 100.0)
+    for (phi, w, a, bound), (phi1, w1, _, _) in itertools.pairwise(rows):
+        assert bound == grip.swing_force(BAR, phi, w, a, True, 1.1, force, 100.0, iterations=1)
+        phi_ddot = angular_acceleration(BAR, phi, a, kinetic_torque(BAR.nu, force, w))
+        assert w1 == pytest.approx(w + phi_ddot * step, rel=1e-12)
+        assert phi1 == pytest.approx(phi + w1 * step, rel=1e-12)
+
+
 def test_the_bleed_counts_the_force_already_on_its_way() -> None:
     """The terminal bleed through the lag: nothing more while the pending force already
     dissipates the excess, and the paper's f = excess / (2 nu dist) with no lag."""
@@ -184,3 +226,35 @@ def test_the_paper_cases_succeed_through_the_gripper(theta_o: float, theta_d: fl
     assert row["outcome"] == "success", row["reason"]
     assert abs(row["final_error_deg"]) <= 0.5
     assert row["linear_slip_steps"] == 0 and row["min_grip_ratio"] > 1.0
+
+
+def test_the_catch_ahead_answers_as_a_fresh_controller_whatever_it_tried_before() -> None:
+    """Line 11 ahead of the gripper: the rolled-forward state enters the ellipse within
+    d + tau of now. The controller skips the segments of this rollout it found outside by
+    more than the goal has moved since; its answers must be a fresh controller's, for a
+    reach that grows step by step and for a goal that changes or jitters (phi_d follows
+    the measured pitch)."""
+    cfg = ControllerConfig()
+    rows = [(2.0 + 0.01 * k, 0.1, 0.0, 0.0) for k in range(14)]  # 0.01 rad a sample
+
+    def controller() -> RegraspController:
+        ctl = RegraspController(BAR, cfg)
+        ctl._ahead, ctl._ahead_t = rows, 0.0
+        return ctl
+
+    kept = controller()
+    seen = []
+    for phi_d in (2.155, 2.015, 2.055, 2.095):
+        for k in range(6):
+            t = k * cfg.control_period_s
+            got = kept._catch_ahead(t, phi_d)
+            assert got == controller()._catch_ahead(t, phi_d), (phi_d, t)
+            seen.append(got)
+    # 2.055 rad lies on the sixth segment: reached once d + tau + t spans six samples
+    assert seen[12:18] == [False, False, True, True, True, True]
+    assert seen[6:12] == [True] * 6 and not any(seen[:6]) and not any(seen[18:])
+    # the goal jitters with the measured pitch (~1e-15 rad): the same answers
+    for phi_d in (2.055 + 1e-15, 2.055 - 2e-15, 2.0551, 2.015 + 1e-15):
+        for k in range(6):
+            t = k * cfg.control_period_s
+            assert kept._catch_ahead(t, phi_d) == controller()._catch_ahead(t, phi_d)
