@@ -24,9 +24,11 @@
       # The bar identified on the robot before each regrasp (issue 13, beyond the paper,
       # which knows m, I, l): the probe of config/identification.yaml, then the regrasp
       # planned with the identified bar from where the probe left it; false: bar.yaml as is.
-      # On by default: the fit (~0.2 s of CPU) runs in a worker process spawned at the
-      # node's start, the bar held clamped meanwhile; scripts/demo --no-identify turns it off.
-      identify: true
+      # Off by default for now: the fit (~0.2 s of CPU, 2.8 s of wall on a loaded 2-core
+      # machine) runs in a worker process while the bar is held clamped, and in a fresh
+      # test run the DDS bag recorder's liveliness lapsed during it (the episode's bag was
+      # reported lost). scripts/demo --identify turns it on.
+      identify: false
       accel_limit: 40.0             # m/s^2, limit on the commanded pivot acceleration
       # The arm's limits (beyond the paper): urdf = the UR5's joint velocity/effort limits
       # bound every command (speed within the posture's maximum, room to stop, torque);

@@ -83,13 +83,12 @@ def parser() -> argparse.ArgumentParser:
                         "config/bar.yaml, does not know (as the launch file's true_bar:=FILE)")
     which = p.add_mutually_exclusive_group()
     which.add_argument("--identify", action="store_true",
-                       help="identify the bar on the robot first (controller.identify true, "
-                            "config/controller.yaml's default: the probe of "
-                            "config/identification.yaml, then the regrasp planned with what "
-                            "it found, from where it left the bar)")
+                       help="identify the bar on the robot first (controller.identify true: "
+                            "the probe of config/identification.yaml, then the regrasp "
+                            "planned with what it found, from where it left the bar)")
     which.add_argument("--no-identify", action="store_true",
                        help="plan with config/bar.yaml as the paper does "
-                            "(controller.identify false)")
+                            "(controller.identify false, config/controller.yaml's default)")
     p.add_argument("--json", action="store_true",
                    help="last line: one JSON object with the result")
     return p

@@ -158,11 +158,17 @@ def run_node(name: str, make_node, spin=None, args: list[str] | None = None) -> 
     from rclpy.executors import ExternalShutdownException
 
     init_or_exit(name, args)
+    node = None
     try:
         node = make_node()
         check_overrides_applied(node, args if args is not None else sys.argv)
     except ConfigError as exc:
         print(f"{name}: configuration error: {exc}", file=sys.stderr, flush=True)
+        if node is not None:
+            # Its threads end first (the simulator's hosted recorder spins on one): a
+            # thread still in rclpy's wait when the interpreter finalises aborted the
+            # process ("terminate called without an active exception", status -6).
+            node.destroy_node()
         rclpy.try_shutdown()
         return 2
     try:
