@@ -13,7 +13,7 @@
   ends at once with outcome REFUSED and the reason, so the client always gets a code;
 - publishes ``/swingup/controller/phase`` (ControllerPhase, reliable, transient local,
   depth 1) on each phase change: a late subscriber gets the current phase only;
-- with ``controller.identify`` (issue 13, default true) each regrasp starts with the probe
+- with ``controller.identify`` (issue 13, default false for now) each regrasp starts with the probe
   (PROBE, ``identification.ProbeRun``): it also subscribes ``/joint_states`` (the arm's
   efforts carry the bar's load) and answers a state only once the joint sample of the same
   stamp is in (the simulator publishes it right after the state). The probe's fit (about

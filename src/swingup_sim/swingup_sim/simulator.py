@@ -597,14 +597,13 @@ class Simulator:
         tau = pin.rnea(model, data, q, v, qdd)
         t0, t1, t2, _ = tau.tolist()
         lim = self._tmax
-        if lim is not None and (abs(t0) > lim[0] or abs(t1) > lim[1] or abs(t2) > lim[2]):
-            # Saturated actuators: ABA integrates what the motors can give.
+        saturated = lim is not None and (abs(t0) > lim[0] or abs(t1) > lim[1] or
+                                         abs(t2) > lim[2])
+        if saturated:  # ABA below integrates what the motors can give
             t0 = tau[0] = max(-lim[0], min(lim[0], t0))
             t1 = tau[1] = max(-lim[1], min(lim[1], t1))
             t2 = tau[2] = max(-lim[2], min(lim[2], t2))
-            tau[3] = tau_f
-            a0, a1, a2, ab = pin.aba(model, data, q, v, tau).tolist()
-        elif self._aba_always:
+        if saturated or self._aba_always:
             tau[3] = tau_f
             a0, a1, a2, ab = pin.aba(model, data, q, v, tau).tolist()
         else:
